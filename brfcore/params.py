@@ -1,0 +1,267 @@
+"""The one parameter object of brfcore.
+
+`CoreParams` is read by the golden model, the HDL generators, the tests and
+the register map. Every width the hardware uses is derived here, from the
+integer semantics of docs/spec.md, so that no other module computes a width of
+its own.
+"""
+
+from dataclasses import dataclass, field, fields, replace
+from fractions import Fraction
+
+__all__ = ["CoreParams"]
+
+
+def _bits(n):
+    """Bits of an unsigned number that must hold every value 0..n."""
+    return max(1, int(n).bit_length())
+
+
+def _signed_bits(lo, hi):
+    """Bits of a two's complement number that must hold every value lo..hi."""
+    n = 1
+    while not (-(1 << (n - 1)) <= lo and hi <= (1 << (n - 1)) - 1):
+        n += 1
+    return n
+
+
+# name: (low, high) inclusive; the allowed range of each integer parameter.
+_RANGES = {
+    "patch_size": (2, 8),
+    "num_fields": (1, 1024),
+    "pixel_bits": (1, 16),
+    "max_width": (2, 4096),
+    "max_height": (2, 4096),
+    "sparsity_frac_bits": (0, 8),
+    "sigma_frac_bits": (0, 8),
+    "num_classes": (1, 256),
+    "coef_bits": (2, 18),
+    "bias_bits": (2, 40),
+    "max_quadrant": (1, 2048),
+}
+
+_SPARSITY_LIMIT = 4  # |m| < 4: beyond it every threshold is saturated anyway
+
+
+@dataclass(frozen=True)
+class CoreParams:
+    """Build-time parameters of the core; defaults are the paper's configuration.
+
+    Parameters
+    ----------
+    patch_size : int
+        W, side of a patch and of a receptive field (2..8; T = W*W bits).
+    num_fields : int
+        K, number of binary receptive fields = bits of a pixel feature vector.
+    pixel_bits : int
+        Bits of a greyscale input pixel.
+    max_width, max_height : int
+        Largest frame the core accepts, in pixels.
+    sparsity : float
+        m of the activation threshold AT = mu - m*sigma; must be exact in
+        ``sparsity_frac_bits`` fractional bits, -4 <= m < 4.
+    sparsity_frac_bits : int
+        F, fractional bits of m.
+    sigma_frac_bits : int
+        G, fractional bits of the integer square root (sigma's precision).
+    num_classes : int
+        J, rows of the class matrix.
+    coef_bits, bias_bits : int
+        Two's complement widths of a class coefficient and of a class bias.
+    max_quadrant : int
+        Largest quadrant side a request may have (a rectangle up to twice it).
+    fv_bits : int or None
+        Width of a feature-vector element; None gives the exact width for the
+        largest quadrant, a smaller value saturates (docs/spec.md section 5).
+    """
+
+    patch_size: int = 4
+    num_fields: int = 100
+    pixel_bits: int = 8
+    max_width: int = 640
+    max_height: int = 512
+    sparsity: float = 0.5
+    sparsity_frac_bits: int = 4
+    sigma_frac_bits: int = 4
+    num_classes: int = 10
+    coef_bits: int = 10
+    bias_bits: int = 24
+    max_quadrant: int = 32
+    fv_bits: int = field(default=None)
+
+    def __post_init__(self):
+        for name, (lo, hi) in _RANGES.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f"{name} must be an integer, not {value!r}")
+            if not lo <= value <= hi:
+                raise ValueError(f"{name} = {value} is out of range: allowed {lo}..{hi}")
+        if self.max_width < self.patch_size or self.max_height < self.patch_size:
+            raise ValueError(
+                f"max_width x max_height = {self.max_width}x{self.max_height} is smaller "
+                f"than a patch: allowed {self.patch_size}..4096 (patch_size) on each side")
+        if isinstance(self.sparsity, bool) or not isinstance(self.sparsity, (int, float)):
+            raise TypeError(f"sparsity must be a number, not {self.sparsity!r}")
+        m = Fraction(self.sparsity)
+        if not -_SPARSITY_LIMIT <= m < _SPARSITY_LIMIT:
+            raise ValueError(f"sparsity = {self.sparsity} is out of range: allowed "
+                             f"-{_SPARSITY_LIMIT} <= m < {_SPARSITY_LIMIT}")
+        scaled = m * (1 << self.sparsity_frac_bits)
+        if scaled.denominator != 1:
+            raise ValueError(
+                f"sparsity = {self.sparsity} is not exact in {self.sparsity_frac_bits} "
+                f"fractional bits: allowed multiples of 1/{1 << self.sparsity_frac_bits}")
+        exact = _bits(self.max_quadrant * self.max_quadrant)
+        if self.fv_bits is None:
+            object.__setattr__(self, "fv_bits", exact)
+        elif isinstance(self.fv_bits, bool) or not isinstance(self.fv_bits, int):
+            raise TypeError(f"fv_bits must be an integer or None, not {self.fv_bits!r}")
+        elif not 1 <= self.fv_bits <= exact:
+            raise ValueError(f"fv_bits = {self.fv_bits} is out of range: allowed 1..{exact} "
+                             f"(exact width for max_quadrant = {self.max_quadrant})")
+        if self.coef_bits + self.fv_bits > 48:
+            raise ValueError(f"coef_bits + fv_bits = {self.coef_bits + self.fv_bits} is out "
+                             f"of range: allowed up to 48 (one product per multiplier)")
+
+    def replace(self, **changes):
+        """A copy with some parameters changed, validated again."""
+        return replace(self, **changes)
+
+    def as_dict(self):
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    # -- patch and distances (spec sections 1-3) --------------------------------
+    @property
+    def patch_bits(self):
+        """T = W*W, bits of a binary patch and of a receptive field."""
+        return self.patch_size * self.patch_size
+
+    @property
+    def patch_anchor(self):
+        """A: the patch of pixel (r, c) spans rows r-A .. r-A+W-1 (and columns)."""
+        return (self.patch_size - 1) // 2
+
+    @property
+    def pixel_max(self):
+        return (1 << self.pixel_bits) - 1
+
+    @property
+    def patch_sum_bits(self):
+        return _bits(self.patch_bits * self.pixel_max)
+
+    @property
+    def scaled_pixel_bits(self):
+        """Bits of T*p, the left side of the binarization compare."""
+        return _bits(self.patch_bits * self.pixel_max)
+
+    @property
+    def dist_bits(self):
+        """H, bits of a Hamming distance 0..T."""
+        return _bits(self.patch_bits)
+
+    @property
+    def dist_sum_bits(self):
+        """Bits of S = sum of the K distances."""
+        return _bits(self.num_fields * self.patch_bits)
+
+    @property
+    def dist_sq_sum_bits(self):
+        """Bits of Q = sum of the K squared distances."""
+        return _bits(self.num_fields * self.patch_bits ** 2)
+
+    @property
+    def variance_max(self):
+        """Largest V = K*Q - S*S (= K^2 times the variance, at most K^2 T^2 / 4)."""
+        return (self.num_fields * self.patch_bits) ** 2 // 4
+
+    @property
+    def variance_bits(self):
+        return _bits(self.variance_max)
+
+    @property
+    def radicand_bits(self):
+        """Bits of V << 2G, the input of the integer square root."""
+        return _bits(self.variance_max << (2 * self.sigma_frac_bits))
+
+    @property
+    def root_bits(self):
+        """Bits of R = isqrt(V << 2G)."""
+        return _bits(_isqrt(self.variance_max << (2 * self.sigma_frac_bits)))
+
+    @property
+    def sparsity_fixed(self):
+        """M = m * 2^F, the integer the hardware multiplies by."""
+        return int(Fraction(self.sparsity) * (1 << self.sparsity_frac_bits))
+
+    @property
+    def sparsity_bits(self):
+        """Two's complement width of M (holds -4*2^F .. 4*2^F - 1)."""
+        lim = _SPARSITY_LIMIT << self.sparsity_frac_bits
+        return _signed_bits(-lim, lim - 1)
+
+    @property
+    def threshold_shift(self):
+        """F + G: S and K*DV are scaled by 2^(F+G) to meet M*R."""
+        return self.sparsity_frac_bits + self.sigma_frac_bits
+
+    @property
+    def threshold_range(self):
+        """(lo, hi) of X = S*2^(F+G) - M*R over every legal input."""
+        s_max = self.num_fields * self.patch_bits
+        r_max = _isqrt(self.variance_max << (2 * self.sigma_frac_bits))
+        m = self.sparsity_fixed
+        hi = (s_max << self.threshold_shift) + max(0, -m) * r_max
+        lo = -max(0, m) * r_max
+        return lo, hi
+
+    @property
+    def threshold_bits(self):
+        return _signed_bits(*self.threshold_range)
+
+    @property
+    def level_bits(self):
+        """Bits of the integer activation threshold AT in 0..T+1."""
+        return _bits(self.patch_bits + 1)
+
+    # -- pooling and classification (spec sections 5-6) --------------------------
+    @property
+    def feature_len(self):
+        """G = 4K, elements of a feature vector."""
+        return 4 * self.num_fields
+
+    @property
+    def fv_max(self):
+        return (1 << self.fv_bits) - 1
+
+    @property
+    def col_bits(self):
+        return _bits(self.max_width - 1)
+
+    @property
+    def row_bits(self):
+        return _bits(self.max_height - 1)
+
+    @property
+    def coef_range(self):
+        return -(1 << (self.coef_bits - 1)), (1 << (self.coef_bits - 1)) - 1
+
+    @property
+    def bias_range(self):
+        return -(1 << (self.bias_bits - 1)), (1 << (self.bias_bits - 1)) - 1
+
+    @property
+    def likelihood_bits(self):
+        """Two's complement width of CL_j = b_j + sum_g C_jg * FV_g; never overflows."""
+        c_lo, c_hi = self.coef_range
+        b_lo, b_hi = self.bias_range
+        span = self.feature_len * self.fv_max
+        return _signed_bits(b_lo + c_lo * span, b_hi + c_hi * span)
+
+    @property
+    def label_bits(self):
+        return _bits(self.num_classes - 1)
+
+
+def _isqrt(n):
+    from math import isqrt
+    return isqrt(n)

@@ -1,0 +1,71 @@
+"""Patch binarization: PB_t = (T * P_t >= sum(P)), bit t = i*W + j.
+
+A pixel is 1 when it is not below the patch mean; the compare is exact and
+needs no divider (docs/spec.md section 2). Legal: 2 <= W <= 8, 1..16-bit pixels.
+Two registered stages (sum, compare): latency 2 cycles, one patch per cycle.
+"""
+
+from amaranth.hdl import Cat, Module, Signal, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .arith import tree_sum
+
+__all__ = ["PatchBinarizer", "patch_layout"]
+
+
+def patch_layout(params):
+    """A W x W patch, element t = i*W + j, row i and column j of the patch."""
+    return data.ArrayLayout(unsigned(params.pixel_bits), params.patch_bits)
+
+
+class PatchBinarizer(wiring.Component):
+    """Binarizes each W x W patch against its own mean.
+
+    Members
+    -------
+    i : In(stream.Signature(patch_layout(params)))
+        Patches; pixel t = i*W + j.
+    o : Out(stream.Signature(unsigned(T)))
+        The binary patch PB, bit t for pixel t.
+    busy : Out(1)
+        A patch is inside the block (in either stage).
+    """
+
+    latency = 2
+
+    def __init__(self, params):
+        self.params = params
+        super().__init__({
+            "i": In(stream.Signature(patch_layout(params))),
+            "o": Out(stream.Signature(unsigned(params.patch_bits))),
+            "busy": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        p = self.params
+        pixels = Signal(patch_layout(p))
+        total = Signal(p.patch_sum_bits)
+        held = Signal()                       # stage 1 holds a patch
+        advance = ~self.o.valid | self.o.ready
+
+        m.d.comb += [
+            self.i.ready.eq(~held | advance),
+            self.busy.eq(held | self.o.valid),
+        ]
+        with m.If(self.i.valid & self.i.ready):
+            m.d.sync += [held.eq(1), pixels.eq(self.i.payload),
+                         total.eq(tree_sum([self.i.payload[t] for t in range(p.patch_bits)]))]
+        with m.Elif(advance):
+            m.d.sync += held.eq(0)
+
+        with m.If(held & advance):
+            m.d.sync += [
+                self.o.valid.eq(1),
+                self.o.payload.eq(
+                    Cat(pixels[t] * p.patch_bits >= total for t in range(p.patch_bits))),
+            ]
+        with m.Elif(self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+        return m

@@ -1,0 +1,105 @@
+"""Linear classification of feature vectors (docs/spec.md section 6).
+
+    CL_j = b_j + sum_g C_jg * FV_g        exact, in params.likelihood_bits
+    label = the smallest j with the largest CL_j
+
+A float linear SVM (scikit-learn) is trained on standardized features; the
+standardization is folded into the weights, and weights and biases are scaled
+by one common factor and rounded into coef_bits / bias_bits integers.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["QuantizedClassifier", "Training", "train_classifier", "quantize"]
+
+
+@dataclass(frozen=True)
+class QuantizedClassifier:
+    """The class matrix C (J x 4K) and bias b (J,) as the hardware holds them."""
+
+    coefs: np.ndarray
+    bias: np.ndarray
+    classes: np.ndarray
+
+    def check(self, params):
+        coefs, bias = np.asarray(self.coefs), np.asarray(self.bias)
+        if coefs.ndim != 2 or coefs.shape[1] != params.feature_len:
+            raise ValueError(f"class matrix must be (J, {params.feature_len}), not {coefs.shape}")
+        if not 1 <= coefs.shape[0] <= params.num_classes:
+            raise ValueError(f"class matrix has {coefs.shape[0]} rows: allowed "
+                             f"1..{params.num_classes} (num_classes)")
+        if bias.shape != (coefs.shape[0],):
+            raise ValueError(f"bias must be ({coefs.shape[0]},), not {bias.shape}")
+        for name, arr, (lo, hi) in (("coefficient", coefs, params.coef_range),
+                                    ("bias", bias, params.bias_range)):
+            if arr.size and (arr.min() < lo or arr.max() > hi):
+                raise ValueError(f"a {name} is out of range: allowed {lo}..{hi}")
+        return self
+
+    def likelihoods(self, fvs):
+        """(N, J) int64 class likelihoods of (N, 4K) feature vectors."""
+        fvs = np.asarray(fvs, dtype=np.int64)
+        return fvs @ np.asarray(self.coefs, np.int64).T + np.asarray(self.bias, np.int64)
+
+    def labels(self, fvs):
+        """(N,) label indices: the first largest likelihood."""
+        return np.argmax(self.likelihoods(fvs), axis=1)
+
+    def predict(self, fvs):
+        return np.asarray(self.classes)[self.labels(fvs)]
+
+
+def quantize(weights, intercepts, params, classes):
+    """Round float weights (J, 4K) and intercepts (J,) into a QuantizedClassifier."""
+    weights, intercepts = np.asarray(weights, float), np.asarray(intercepts, float)
+    c_hi, b_hi = params.coef_range[1], params.bias_range[1]
+    peak = np.abs(weights).max()
+    scale = c_hi / peak if peak > 0 else 1.0
+    if np.abs(intercepts).max() * scale > b_hi:        # keep the bias exact rather than clip it
+        scale = b_hi / np.abs(intercepts).max()
+    coefs = np.clip(np.round(weights * scale), -c_hi - 1, c_hi).astype(np.int64)
+    bias = np.clip(np.round(intercepts * scale), -b_hi - 1, b_hi).astype(np.int64)
+    return QuantizedClassifier(coefs, bias, np.asarray(classes)).check(params)
+
+
+@dataclass(frozen=True)
+class Training:
+    """A trained classifier: the float SVM and its quantized hardware form."""
+
+    quantized: QuantizedClassifier
+    svm: object
+    mean: np.ndarray
+    std: np.ndarray
+
+    def predict_float(self, fvs):
+        return self.svm.predict((np.asarray(fvs, float) - self.mean) / self.std)
+
+    def accuracy(self, fvs, labels):
+        """Accuracy of the float and the quantized model on (fvs, labels)."""
+        labels = np.asarray(labels)
+        float_pred, int_pred = self.predict_float(fvs), self.quantized.predict(fvs)
+        return {"accuracy_float": float(np.mean(float_pred == labels)),
+                "accuracy_quantized": float(np.mean(int_pred == labels)),
+                "label_disagreement": float(np.mean(float_pred != int_pred))}
+
+
+def train_classifier(fvs, labels, params, *, c=1.0, max_iter=1000, seed=0):
+    """Train a linear SVM (L2) on integer FVs; returns a Training."""
+    from sklearn.svm import LinearSVC
+    fvs = np.asarray(fvs)
+    labels = np.asarray(labels)
+    if fvs.ndim != 2 or fvs.shape[1] != params.feature_len or len(fvs) != len(labels):
+        raise ValueError(f"need (N, {params.feature_len}) features and N labels, got "
+                         f"{fvs.shape} and {labels.shape}")
+    x = fvs.astype(np.float64)
+    mean, std = x.mean(axis=0), x.std(axis=0)
+    std[std == 0] = 1.0
+    svm = LinearSVC(C=c, max_iter=max_iter, random_state=seed)
+    svm.fit((x - mean) / std, labels)
+    w = svm.coef_ / std                                   # fold the standardization
+    b = svm.intercept_ - (svm.coef_ * (mean / std)).sum(axis=1)
+    if len(svm.classes_) == 2:                            # one hyperplane -> two rows
+        w, b = np.vstack([-w, w]), np.concatenate([-b, b])
+    return Training(quantize(w, b, params, svm.classes_), svm, mean, std)

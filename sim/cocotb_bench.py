@@ -1,0 +1,59 @@
+"""The cocotb test module: runs a BenchConfig file on the design under test.
+
+Loaded by the simulator (never by pytest); `sim.cocotb_run` writes the
+config and reads the result, both JSON, through two environment variables.
+"""
+
+import json
+import os
+
+import cocotb
+from cocotb.clock import Clock
+from cocotb.triggers import FallingEdge, ReadOnly, RisingEdge
+
+from .engine import BenchConfig, SimulationTimeout, run_bench
+
+CONFIG_ENV, RESULT_ENV = "BRFCORE_BENCH_CONFIG", "BRFCORE_BENCH_RESULT"
+
+
+class _CocotbIO:
+    def __init__(self, dut):
+        self.dut = dut
+
+    def set(self, port, member, value):
+        getattr(self.dut, f"{port}__{member}").value = value
+
+    def get(self, port, member):
+        return int(getattr(self.dut, f"{port}__{member}").value)
+
+    async def begin_cycle(self):
+        await FallingEdge(self.dut.clk)
+
+    async def settle(self):
+        await ReadOnly()
+
+    async def end_cycle(self):
+        pass
+
+
+@cocotb.test()
+async def run_config(dut):
+    with open(os.environ[CONFIG_ENV]) as f:
+        config = BenchConfig.from_json(json.load(f))
+    for port in {p for p, _ in config.inputs} | set(config.idle_ports):
+        getattr(dut, f"{port}__valid").value = 0
+        getattr(dut, f"{port}__payload").value = 0
+    for port in config.outputs:
+        getattr(dut, f"{port}__ready").value = 0
+    dut.rst.value = 1
+    cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
+    for _ in range(2):
+        await RisingEdge(dut.clk)
+    await FallingEdge(dut.clk)
+    dut.rst.value = 0
+    try:
+        doc = (await run_bench(_CocotbIO(dut), config)).to_json()
+    except SimulationTimeout as e:
+        doc = {"error": str(e)}
+    with open(os.environ[RESULT_ENV], "w") as f:
+        json.dump(doc, f)

@@ -1,0 +1,53 @@
+"""Run a stream component in Amaranth's simulator under the shared cycle engine."""
+
+from amaranth.hdl import Value
+from amaranth.sim import Simulator
+
+from .engine import complete_config, run_bench
+
+__all__ = ["simulate_amaranth"]
+
+
+class _AmaranthIO:
+    def __init__(self, ctx, component):
+        self.ctx, self.component = ctx, component
+
+    def _signal(self, port, member):
+        return Value.cast(getattr(getattr(self.component, port), member))
+
+    def set(self, port, member, value):
+        self.ctx.set(self._signal(port, member), value)
+
+    def get(self, port, member):
+        return self.ctx.get(self._signal(port, member))
+
+    async def begin_cycle(self):
+        pass
+
+    async def settle(self):
+        pass
+
+    async def end_cycle(self):
+        await self.ctx.tick()
+
+
+def simulate_amaranth(component, config, *, waves=None):
+    """Simulate `component` on `config` (a BenchConfig); returns a BenchResult.
+
+    `waves`: a path for a VCD file of the run, or None.
+    """
+    config = complete_config(component, config)
+    sim = Simulator(component)
+    sim.add_clock(10e-9)
+    box = {}
+
+    async def bench(ctx):
+        box["result"] = await run_bench(_AmaranthIO(ctx, component), config)
+
+    sim.add_testbench(bench)
+    if waves:
+        with sim.write_vcd(str(waves)):
+            sim.run()
+    else:
+        sim.run()
+    return box["result"]
