@@ -33,7 +33,6 @@ _RANGES = {
     "max_width": (2, 4096),
     "max_height": (2, 4096),
     "sparsity_frac_bits": (0, 8),
-    "sigma_frac_bits": (0, 8),
     "num_classes": (1, 256),
     "coef_bits": (2, 18),
     "bias_bits": (2, 40),
@@ -62,8 +61,6 @@ class CoreParams:
         ``sparsity_frac_bits`` fractional bits, -4 <= m < 4.
     sparsity_frac_bits : int
         F, fractional bits of m.
-    sigma_frac_bits : int
-        G, fractional bits of the integer square root (sigma's precision).
     num_classes : int
         J, rows of the class matrix.
     coef_bits, bias_bits : int
@@ -82,7 +79,6 @@ class CoreParams:
     max_height: int = 512
     sparsity: float = 0.5
     sparsity_frac_bits: int = 4
-    sigma_frac_bits: int = 4
     num_classes: int = 10
     coef_bits: int = 10
     bias_bits: int = 24
@@ -142,16 +138,17 @@ class CoreParams:
         return (self.patch_size - 1) // 2
 
     @property
+    def field_index_bits(self):
+        """Bits of a receptive-field index 0..K-1."""
+        return _bits(self.num_fields - 1)
+
+    @property
     def pixel_max(self):
         return (1 << self.pixel_bits) - 1
 
     @property
     def patch_sum_bits(self):
-        return _bits(self.patch_bits * self.pixel_max)
-
-    @property
-    def scaled_pixel_bits(self):
-        """Bits of T*p, the left side of the binarization compare."""
+        """Bits of a patch sum, and of T * pixel (both at most T * pixel_max)."""
         return _bits(self.patch_bits * self.pixel_max)
 
     @property
@@ -179,40 +176,37 @@ class CoreParams:
         return _bits(self.variance_max)
 
     @property
-    def radicand_bits(self):
-        """Bits of V << 2G, the input of the integer square root."""
-        return _bits(self.variance_max << (2 * self.sigma_frac_bits))
-
-    @property
-    def root_bits(self):
-        """Bits of R = isqrt(V << 2G)."""
-        return _bits(_isqrt(self.variance_max << (2 * self.sigma_frac_bits)))
-
-    @property
     def sparsity_fixed(self):
-        """M = m * 2^F, the integer the hardware multiplies by."""
+        """M = m * 2^F, the integer the hardware works with."""
         return int(Fraction(self.sparsity) * (1 << self.sparsity_frac_bits))
 
     @property
-    def sparsity_bits(self):
-        """Two's complement width of M (holds -4*2^F .. 4*2^F - 1)."""
-        lim = _SPARSITY_LIMIT << self.sparsity_frac_bits
-        return _signed_bits(-lim, lim - 1)
+    def radicand_max(self):
+        """Largest M^2 * V, the input of the integer square root."""
+        return self.sparsity_fixed ** 2 * self.variance_max
 
     @property
-    def threshold_shift(self):
-        """F + G: S and K*DV are scaled by 2^(F+G) to meet M*R."""
-        return self.sparsity_frac_bits + self.sigma_frac_bits
+    def radicand_bits(self):
+        return _bits(self.radicand_max)
+
+    @property
+    def root_max(self):
+        """Largest R = sqrt(M^2 V) rounded (= 2^F |m| K sigma)."""
+        r = _isqrt(self.radicand_max)
+        return r + (r * r < self.radicand_max)
+
+    @property
+    def root_bits(self):
+        return _bits(self.root_max)
 
     @property
     def threshold_range(self):
-        """(lo, hi) of X = S*2^(F+G) - M*R over every legal input."""
+        """(lo, hi) of X = S*2^F - sign(M)*R over every legal input."""
         s_max = self.num_fields * self.patch_bits
-        r_max = _isqrt(self.variance_max << (2 * self.sigma_frac_bits))
-        m = self.sparsity_fixed
-        hi = (s_max << self.threshold_shift) + max(0, -m) * r_max
-        lo = -max(0, m) * r_max
-        return lo, hi
+        f = self.sparsity_frac_bits
+        if self.sparsity_fixed >= 0:
+            return -self.root_max, s_max << f
+        return 0, (s_max << f) + self.root_max
 
     @property
     def threshold_bits(self):

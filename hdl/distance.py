@@ -24,7 +24,7 @@ def distance_layout(params):
 def field_load_layout(params):
     """One dictionary write: field `index` (0..K-1) becomes `field`."""
     return data.StructLayout({
-        "index": unsigned(max(1, (params.num_fields - 1).bit_length())),
+        "index": unsigned(params.field_index_bits),
         "field": unsigned(params.patch_bits),
     })
 
@@ -97,6 +97,12 @@ class PatchDistance(wiring.Component):
     """
 
     latency = PatchBinarizer.latency + HammingDistance.latency
+
+    @classmethod
+    def expected_cycles(cls, patches):
+        """Cycles from the first patch offered to the last DV taken, with no idle
+        input and an always-ready output: one patch per cycle plus the latency."""
+        return patches + cls.latency
 
     def __init__(self, params, *, dictionary=None):
         self.params = params

@@ -4,10 +4,15 @@ For the patch code b of a pixel and the K fields D_k:
 
     DV_k = popcount(b ^ D_k)                      Hamming distances, 0..T
     S = sum DV_k,  Q = sum DV_k^2,  V = K*Q - S^2  (V = K^2 * variance)
-    R = isqrt(V << 2G)                            floor(2^G * K * sigma)
-    X = (S << (F+G)) - M*R                        (K * 2^(F+G)) * (mu - m*sigma)
-    AT = clamp(ceil(X / (K << (F+G))), 0, T+1)    activation threshold, integer
-    PFV_k = DV_k < AT                             = K*DV_k*2^(F+G) < X, exactly
+    R = floor(sqrt(M^2 V)) if M >= 0              2^F * |m| * K * sigma, rounded
+        ceil(sqrt(M^2 V))  if M < 0               toward the exact decision
+    X = (S << F) - sign(M) * R                    ~ K * 2^F * (mu - m*sigma)
+    AT = clamp(ceil(X / (K << F)), 0, T+1)        activation threshold, integer
+    PFV_k = DV_k < AT                             = DV_k < mu - m*sigma, exactly
+
+with m = M / 2^F. The rounding of R never changes a bit: the compare is
+K*DV_k*2^F < X between integers, and for an integer a, a > sqrt(x) iff
+a > floor(sqrt(x)) and sqrt(x) > a iff ceil(sqrt(x)) > a.
 
 The volume is (H, X, ceil(K/8)) uint8: bit k of a pixel's vector is bit k%8 of
 byte k//8. Pixels whose patch leaves the frame (the border) get PFV = 0.
@@ -38,13 +43,16 @@ def isqrt_array(n):
 
 def activation_levels(dist_sum, dist_sq_sum, params):
     """AT, the integer activation threshold, from S and Q (arrays of any shape)."""
-    k, t = params.num_fields, params.patch_bits
+    k, t, m, f = params.num_fields, params.patch_bits, params.sparsity_fixed, \
+        params.sparsity_frac_bits
     s = np.asarray(dist_sum, dtype=np.int64)
     q = np.asarray(dist_sq_sum, dtype=np.int64)
-    variance = k * q - s * s
-    root = isqrt_array(variance << (2 * params.sigma_frac_bits))
-    x = (s << params.threshold_shift) - params.sparsity_fixed * root
-    step = k << params.threshold_shift
+    radicand = (m * m) * (k * q - s * s)
+    root = isqrt_array(radicand)
+    if m < 0:
+        root += root * root < radicand                   # ceil
+    x = (s << f) - root if m >= 0 else (s << f) + root
+    step = k << f
     return np.clip(-((-x) // step), 0, t + 1)           # ceil(x / step), clamped
 
 

@@ -79,7 +79,7 @@ class IntegralVolume:
         errors = check_requests(rects, self.shape, self.params)
         if errors.any():
             bad = int(np.flatnonzero(errors)[0])
-            raise ValueError(f"rectangle {bad} {tuple(rects[bad])} is invalid: "
+            raise ValueError(f"rectangle {bad} {rects[bad].tolist()} is invalid: "
                              f"{RequestError(errors[bad]).name} (frame {self.shape}, "
                              f"max_quadrant {self.params.max_quadrant})")
         q = quadrants(rects)

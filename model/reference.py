@@ -4,7 +4,6 @@ It shares no code with the fast paths so that each checks the other.
 """
 
 from fractions import Fraction
-from math import isqrt
 
 import numpy as np
 
@@ -23,11 +22,17 @@ def reference_pixel(frame, r, c, fields, params):
     code = sum(1 << t for t, p in enumerate(pixels) if p >= mean)
     dv = [bin(code ^ int(f)).count("1") for f in fields]
     s, q = sum(dv), sum(d * d for d in dv)
-    root = isqrt((k * q - s * s) * 4 ** params.sigma_frac_bits)    # floor(2^G K sigma)
     m = Fraction(params.sparsity)
-    # mu - m*sigma with sigma taken as root / (2^G K), compared exactly:
-    threshold = Fraction(s, k) - m * Fraction(root, 2 ** params.sigma_frac_bits * k)
-    return [1 if d < threshold else 0 for d in dv]
+    bits = []
+    for d in dv:
+        # d < s/k - m*sqrt(k*q - s*s)/k  <=>  s - k*d > m*sqrt(v), decided exactly
+        a, v = s - k * d, k * q - s * s
+        if m >= 0:
+            fire = a > 0 and a * a > m * m * v
+        else:
+            fire = a > 0 or a * a < m * m * v
+        bits.append(1 if fire else 0)
+    return bits
 
 
 def reference_pfv(frame, dictionary, params):

@@ -51,6 +51,7 @@ class BenchResult:
     outputs: dict = field(default_factory=dict)            # {port: [payload int]}
     output_cycles: dict = field(default_factory=dict)      # {port: [cycle]}
     extra: dict = field(default_factory=dict)              # {port: count past expected}
+    violations: list = field(default_factory=list)         # stream rule breaches seen
     cycles: int = 0                                        # cycles until the last output
 
     def to_json(self):
@@ -100,6 +101,7 @@ async def run_bench(io, config):
     inputs, next_input, offered = config.inputs, 0, None
     ports_in = sorted({p for p, _ in inputs} | set(config.idle_ports))
     done_at = None
+    waiting = {}                          # output port -> payload offered, not taken
     for cycle in range(config.max_cycles):
         await io.begin_cycle()
         if offered is None and next_input < len(inputs):
@@ -122,9 +124,20 @@ async def run_bench(io, config):
             result.input_cycles.append(cycle)
             offered = None
         for port, expected in config.outputs.items():
-            if ready[port] and io.get(port, "valid"):
+            valid = io.get(port, "valid")
+            payload = io.get(port, "payload") if valid else None
+            if port in waiting and (not valid or payload != waiting[port]):
+                if len(result.violations) < 10:
+                    result.violations.append(
+                        f"cycle {cycle}: {port} " + ("dropped valid before the transfer"
+                                                     if not valid else "changed its payload "
+                                                     "while waiting for ready"))
+            waiting.pop(port, None)
+            if valid and not ready[port]:
+                waiting[port] = payload
+            if ready[port] and valid:
                 if len(result.outputs[port]) < expected:
-                    result.outputs[port].append(io.get(port, "payload"))
+                    result.outputs[port].append(payload)
                     result.output_cycles[port].append(cycle)
                 else:
                     result.extra[port] += 1

@@ -1,0 +1,45 @@
+import numpy as np
+import pytest
+
+from brfcore import CoreParams
+from brfcore.model import default_dictionary, learn_dictionary
+from brfcore.model.images import bundled_image
+
+
+@pytest.fixture(scope="session")
+def params():
+    return CoreParams()
+
+
+@pytest.fixture(scope="session")
+def dictionary():
+    return default_dictionary()
+
+
+@pytest.fixture(scope="session")
+def camera():
+    return bundled_image("camera")
+
+
+def random_dictionary(params, seed):
+    """A dictionary of random fields for any (W, K)."""
+    from brfcore.model import Dictionary
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2, (params.num_fields, params.patch_size, params.patch_size))
+    return Dictionary.from_bits(bits)
+
+
+def learned_dictionary(params, seed=0):
+    """A small learned dictionary for any (W, K): real fields, quickly."""
+    return learn_dictionary(params, image_names=("camera", "brick", "coins"),
+                            num_patches=20_000, seed=seed, max_iter=50)
+
+
+def assert_matches(case, result):
+    """Every output equals the golden model's, and the stream rules held."""
+    from brfcore.sim.cases import compare
+    count, first = compare(case, result)
+    report = "\n".join(f"  {m.port}[{m.index}] at (row, col) {m.coord}: expected {m.expected}"
+                       f", got {m.got}" for m in first)
+    assert count == 0, f"{count} mismatching outputs:\n{report}"
+    assert result.violations == [], result.violations

@@ -1,0 +1,68 @@
+import numpy as np
+import pytest
+
+from brfcore import CoreParams
+from brfcore.model import QuantizedClassifier, train_classifier
+from brfcore.model.reference import reference_likelihoods
+
+
+def _blobs(rng, params, n, classes):
+    centres = rng.integers(0, 200, (classes, params.feature_len))
+    labels = rng.integers(0, classes, n)
+    fvs = np.clip(centres[labels] + rng.integers(-60, 60, (n, params.feature_len)), 0, 1023)
+    return fvs, labels
+
+
+def test_integer_likelihoods_equal_reference():
+    p = CoreParams(num_fields=5, num_classes=4)
+    rng = np.random.default_rng(0)
+    lo, hi = p.coef_range
+    model = QuantizedClassifier(rng.integers(lo, hi + 1, (4, 20)),
+                                rng.integers(-1000, 1000, 4), np.arange(4)).check(p)
+    fvs = rng.integers(0, p.fv_max + 1, (30, 20))
+    fvs[0] = 0                                       # all likelihoods = bias
+    for fv, cl, label in zip(fvs, model.likelihoods(fvs), model.labels(fvs)):
+        want_cl, want_label = reference_likelihoods(fv, model.coefs, model.bias)
+        assert cl.tolist() == want_cl and label == want_label
+
+
+def test_label_ties_take_the_lowest_index():
+    p = CoreParams(num_fields=1, num_classes=3)
+    model = QuantizedClassifier(np.zeros((3, 4), int), np.array([5, 7, 7]), np.arange(3))
+    assert model.labels(np.zeros((1, 4), int)).tolist() == [1]
+
+
+def test_extreme_likelihood_fits_width():
+    p = CoreParams()
+    lo, hi = p.coef_range
+    model = QuantizedClassifier(np.full((1, p.feature_len), lo), np.array([p.bias_range[0]]),
+                                np.arange(1))
+    cl = int(model.likelihoods(np.full((1, p.feature_len), p.fv_max))[0, 0])
+    assert -(1 << p.likelihood_bits - 1) <= cl
+
+
+@pytest.mark.parametrize("classes", [2, 5])
+def test_training_and_quantization_loss(classes):
+    p = CoreParams(num_fields=8, num_classes=5)
+    rng = np.random.default_rng(classes)
+    fvs, labels = _blobs(rng, p, 400, classes)
+    training = train_classifier(fvs, labels, p)
+    q = training.quantized
+    assert q.coefs.shape == (max(2, classes), p.feature_len)
+    lo, hi = p.coef_range
+    assert q.coefs.min() >= lo and q.coefs.max() <= hi and np.abs(q.coefs).max() == hi
+    acc = training.accuracy(fvs, labels)
+    assert acc["accuracy_float"] > 0.9
+    assert abs(acc["accuracy_float"] - acc["accuracy_quantized"]) < 0.02
+
+
+def test_bad_classifier_shapes():
+    p = CoreParams(num_fields=2, num_classes=3)
+    with pytest.raises(ValueError, match=r"class matrix must be \(J, 8\)"):
+        QuantizedClassifier(np.zeros((3, 7), int), np.zeros(3, int), np.arange(3)).check(p)
+    with pytest.raises(ValueError, match="4 rows: allowed 1..3"):
+        QuantizedClassifier(np.zeros((4, 8), int), np.zeros(4, int), np.arange(4)).check(p)
+    with pytest.raises(ValueError, match="coefficient is out of range: allowed -512..511"):
+        QuantizedClassifier(np.full((1, 8), 600), np.zeros(1, int), np.arange(1)).check(p)
+    with pytest.raises(ValueError, match=r"need \(N, 8\) features"):
+        train_classifier(np.zeros((3, 5)), np.zeros(3), p)

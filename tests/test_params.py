@@ -1,0 +1,70 @@
+import pytest
+
+from brfcore import CoreParams
+
+
+def test_defaults_are_the_papers():
+    p = CoreParams()
+    assert (p.patch_size, p.num_fields, p.max_width, p.max_height) == (4, 100, 640, 512)
+    assert (p.patch_bits, p.dist_bits, p.feature_len) == (16, 5, 400)
+    assert p.fv_bits == 11                     # a 32 x 32 quadrant counts up to 1024
+    assert (p.col_bits, p.row_bits) == (10, 9)  # the paper's 10-bit coordinates
+
+
+@pytest.mark.parametrize("name, value, allowed", [
+    ("patch_size", 1, "2..8"), ("patch_size", 9, "2..8"),
+    ("num_fields", 0, "1..1024"), ("pixel_bits", 17, "1..16"),
+    ("num_classes", 0, "1..256"), ("coef_bits", 1, "2..18"),
+    ("sparsity_frac_bits", 9, "0..8"), ("max_width", 5000, "2..4096"),
+])
+def test_out_of_range_names_value_and_range(name, value, allowed):
+    with pytest.raises(ValueError, match=rf"{name} = {value} is out of range: allowed {allowed}"):
+        CoreParams(**{name: value})
+
+
+def test_type_errors():
+    with pytest.raises(TypeError, match="patch_size must be an integer"):
+        CoreParams(patch_size=4.0)
+    with pytest.raises(TypeError, match="sparsity must be a number"):
+        CoreParams(sparsity="0.5")
+
+
+def test_sparsity_must_be_exact_fixed_point():
+    assert CoreParams(sparsity=-1.25, sparsity_frac_bits=2).sparsity_fixed == -5
+    with pytest.raises(ValueError, match="not exact in 2 fractional bits"):
+        CoreParams(sparsity=0.1, sparsity_frac_bits=2)
+    with pytest.raises(ValueError, match="sparsity = 4.0 is out of range"):
+        CoreParams(sparsity=4.0)
+
+
+def test_fv_bits_saturating_override():
+    assert CoreParams(fv_bits=8).fv_max == 255
+    with pytest.raises(ValueError, match="fv_bits = 12 is out of range: allowed 1..11"):
+        CoreParams(fv_bits=12)
+
+
+def test_frame_smaller_than_patch():
+    with pytest.raises(ValueError, match="smaller than a patch"):
+        CoreParams(patch_size=6, max_width=4)
+
+
+@pytest.mark.parametrize("kw", [{}, {"patch_size": 8, "num_fields": 1024, "sparsity": -4.0,
+                                     "sparsity_frac_bits": 8},
+                                {"patch_size": 2, "num_fields": 1, "sparsity": -3.5}])
+def test_derived_widths_hold_their_extremes(kw):
+    from math import isqrt
+    p = CoreParams(**kw)
+    k, t = p.num_fields, p.patch_bits
+    # all distances 0 or T, half and half: the largest variance
+    s, q = (k // 2) * t, (k // 2) * t * t
+    v = k * q - s * s
+    assert v <= p.variance_max < 1 << p.variance_bits
+    assert p.root_max < 1 << p.root_bits and p.root_max ** 2 >= p.radicand_max
+    lo, hi = p.threshold_range
+    assert -(1 << p.threshold_bits - 1) <= lo and hi < 1 << p.threshold_bits - 1
+    assert p.radicand_bits <= 52                # the model's float isqrt is exact there
+
+
+def test_replace_validates():
+    with pytest.raises(ValueError):
+        CoreParams().replace(num_fields=2000)
