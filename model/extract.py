@@ -132,7 +132,9 @@ def extract_pfv_packed(frame, dictionary, params):
     frame = check_frame(frame, params)
     _check_dictionary(dictionary, params)
     codes = patch_codes(frame, params)
-    return _into_volume(frame.shape, pfv_of_codes(codes, dictionary, params), params)
+    unique, inverse = np.unique(codes, return_inverse=True)     # natural images repeat codes
+    pfv = np.take(pfv_of_codes(unique, dictionary, params), inverse.reshape(codes.shape), axis=0)
+    return _into_volume(frame.shape, pfv, params)
 
 
 def _check_dictionary(dictionary, params):

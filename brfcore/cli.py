@@ -1,0 +1,185 @@
+"""The `brfcore` command: learn, extract, simulate, emit Verilog, benchmark, demo."""
+
+import argparse
+import json
+import sys
+
+from .params import CoreParams
+
+SIMULATORS = ("amaranth", "icarus", "verilator")
+
+
+def _size(text):
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size {text!r} is not WIDTHxHEIGHT") from None
+    return w, h
+
+
+def _dictionary(path, params):
+    from .model import Dictionary, default_dictionary
+    return (Dictionary.load(path) if path else default_dictionary()).check(params)
+
+
+def load_image(name_or_path):
+    """A bundled image by name, or an image file, as 8-bit grey."""
+    from .model.images import TRAINING_IMAGES, bundled_image, to_grey
+    if name_or_path in TRAINING_IMAGES:
+        return bundled_image(name_or_path)
+    from skimage.io import imread
+    return to_grey(imread(name_or_path))
+
+
+def crop(image, size):
+    """The centre `size` = (width, height) of an image."""
+    w, h = size
+    if w > image.shape[1] or h > image.shape[0]:
+        raise SystemExit(f"brfcore: size {w}x{h} is larger than the image "
+                         f"{image.shape[1]}x{image.shape[0]}")
+    top, left = (image.shape[0] - h) // 2, (image.shape[1] - w) // 2
+    return image[top:top + h, left:left + w]
+
+
+def _emit(doc, as_json):
+    if as_json:
+        print(json.dumps(doc))
+    else:
+        for key, value in doc.items():
+            print(f"{key}: {value}")
+
+
+def cmd_learn(args):
+    from .model import learn_dictionary
+    params = CoreParams(patch_size=args.patch_size, num_fields=args.fields)
+    d = learn_dictionary(params, num_patches=args.patches, seed=args.seed)
+    d.save(args.output)
+    print(f"wrote {args.output}: K = {d.num_fields}, W = {d.patch_size}, "
+          f"{d.meta['distinct_patches']} distinct patches of {args.patches}")
+
+
+def cmd_extract(args):
+    import numpy as np
+    from .model import extract_pfv
+    params = CoreParams()
+    frame = load_image(args.image)
+    volume = extract_pfv(frame, _dictionary(args.dictionary, params), params)
+    np.save(args.output, volume)
+    print(f"wrote {args.output}: PFV volume {volume.shape} uint8 "
+          f"(bit k of pixel (r, c) is bit k%8 of volume[r, c, k//8])")
+
+
+def cmd_sim_distance(args):
+    from .hdl.distance import PatchDistance
+    from .sim.cases import compare, distance_case, run_case
+    params = CoreParams()
+    dictionary = _dictionary(args.dictionary, params)
+    frame = crop(load_image(args.image), args.size)
+    case = distance_case(params, dictionary, frame, idle=args.idle,
+                         backpressure=args.backpressure, seed=args.seed)
+    kwargs = {"waves": args.waves} if args.waves else {}
+    if args.waves and args.simulator != "amaranth":
+        kwargs = {"waves": True}
+    result = run_case(case, PatchDistance(params, dictionary=dictionary), args.simulator,
+                      **kwargs)
+    mismatches, first = compare(case, result)
+    n = len(case.expected["o"])
+    lat = [o - i for i, o in zip(result.input_cycles, result.output_cycles["o"])]
+    doc = {"simulator": args.simulator, "patches": n, "mismatches": mismatches,
+           "cycles": result.cycles, "cycles_per_patch": round(result.cycles / n, 4),
+           "latency_cycles": min(lat), "latency_model": PatchDistance.latency,
+           "idle": args.idle, "backpressure": args.backpressure,
+           "protocol_violations": len(result.violations)}
+    if first:
+        doc["first_mismatch"] = {"row_col": first[0].coord, "expected": first[0].expected,
+                                 "got": first[0].got}
+    if getattr(result, "waves", None):
+        doc["waves"] = result.waves
+    _emit(doc, args.json)
+    return 1 if mismatches or result.violations else 0
+
+
+def cmd_verilog(args):
+    from .hdl.distance import PatchDistance
+    from .sim.cocotb_run import emit_verilog
+    params = CoreParams()
+    text = emit_verilog(PatchDistance(params, dictionary=_dictionary(args.dictionary, params)),
+                        name=args.name)
+    with open(args.output, "w") as f:
+        f.write(text)
+    print(f"wrote {args.output}: module {args.name}")
+
+
+def cmd_bench(args):
+    from . import bench
+    doc = {"model": bench.bench_model, "exactness": bench.bench_exactness}[args.what](args)
+    _emit(doc, args.json)
+
+
+def cmd_demo(args):
+    from .demo import run_demo
+    return run_demo(args.out, simulator=args.simulator)
+
+
+def parser():
+    top = argparse.ArgumentParser(prog="brfcore", description=__doc__)
+    sub = top.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("learn", help="learn a dictionary of binary receptive fields")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--patches", type=int, default=1_000_000)
+    p.add_argument("--fields", type=int, default=100, help="K")
+    p.add_argument("--patch-size", type=int, default=4, help="W")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=cmd_learn)
+
+    p = sub.add_parser("extract", help="PFV volume of an image (golden model) to .npy")
+    p.add_argument("image", help="an image file or a bundled image name (camera, ...)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one)")
+    p.set_defaults(run=cmd_extract)
+
+    p = sub.add_parser("sim", help="run a hardware block in simulation against the model")
+    p.add_argument("block", choices=["distance"])
+    p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
+    p.add_argument("--image", default="camera")
+    p.add_argument("--size", type=_size, default=(32, 16), help="WIDTHxHEIGHT crop")
+    p.add_argument("--idle", type=float, default=0.0)
+    p.add_argument("--backpressure", type=float, default=0.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dictionary")
+    p.add_argument("--waves", help="Amaranth: VCD path; cocotb: any value keeps the trace")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_sim_distance)
+
+    p = sub.add_parser("verilog", help="emit a block's Verilog")
+    p.add_argument("block", choices=["distance"])
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--name", default="brfcore_distance")
+    p.add_argument("--dictionary")
+    p.set_defaults(run=cmd_verilog)
+
+    p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
+    p.add_argument("what", choices=["model", "exactness"])
+    p.add_argument("--repeat", type=int, default=15)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_bench)
+
+    p = sub.add_parser("demo", help="the end-to-end demo; writes a report")
+    p.add_argument("--out", default="build/demo")
+    p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
+    p.set_defaults(run=cmd_demo)
+    return top
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args) or 0
+    except (ValueError, TypeError, OSError) as e:
+        print(f"brfcore: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

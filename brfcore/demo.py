@@ -1,0 +1,98 @@
+"""`make demo`: the default dictionary, the PFV volume of a real image, the
+binarize + distance block in simulation against the model, and a report."""
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .params import CoreParams
+
+
+def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
+    from .hdl.distance import PatchDistance
+    from .model import default_dictionary, extract_pfv, unpack_pfv
+    from .model.exactness import disagreement
+    from .model.images import bundled_image
+    from .sim.cases import compare, distance_case, run_case
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    params, dictionary = CoreParams(), default_dictionary()
+    image = bundled_image("camera")
+
+    start = time.perf_counter()
+    volume = extract_pfv(image, dictionary, params)
+    extract_ms = 1e3 * (time.perf_counter() - start)
+    bits = unpack_pfv(volume, params.num_fields)
+    a, w = params.patch_anchor, params.patch_size
+    inner = bits[a:image.shape[0] - w + 1 + a, a:image.shape[1] - w + 1 + a]
+
+    top, left = 180, 220                            # the photographer's head and camera
+    frame = image[top:top + region[1], left:left + region[0]]
+    case = distance_case(params, dictionary, frame, idle=0.2, backpressure=0.2, seed=1)
+    start = time.perf_counter()
+    result = run_case(case, PatchDistance(params, dictionary=dictionary), simulator)
+    sim_s = time.perf_counter() - start
+    mismatches, _ = compare(case, result)
+    exact = disagreement([image], dictionary, params)
+
+    report = {
+        "params": params.as_dict(),
+        "dictionary": {"fields": dictionary.num_fields, "patch_size": dictionary.patch_size,
+                       "learned_from_patches": dictionary.meta.get("num_patches")},
+        "extraction": {"image": "camera", "shape": list(image.shape),
+                       "model_ms": round(extract_ms, 2),
+                       "active_fraction": round(float(inner.mean()), 4),
+                       "active_per_pixel_mean": round(float(inner.sum(-1).mean()), 2),
+                       "integer_vs_exact_rule_per_million": exact["vs_exact_per_million"]},
+        "hardware": {"block": "PatchDistance (binarize + XOR/popcount)", "simulator": simulator,
+                     "region": {"top": top, "left": left, "width": region[0],
+                                "height": region[1]},
+                     "patches": len(case.expected["o"]), "mismatches": mismatches,
+                     "protocol_violations": len(result.violations),
+                     "cycles": result.cycles, "latency_cycles": PatchDistance.latency,
+                     "idle": 0.2, "backpressure": 0.2, "wall_s": round(sim_s, 2)},
+    }
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    _plot(out / "report.png", image, dictionary, bits, (top, left, region))
+    print(json.dumps(report["hardware"]))
+    print(f"wrote {out / 'report.json'} and {out / 'report.png'}")
+    return 0 if mismatches == 0 and not result.violations else 1
+
+
+def _plot(path, image, dictionary, bits, region):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+    fields = dictionary.bits()
+    fig = plt.figure(figsize=(12, 6.5), layout="constrained")
+    grid = fig.add_gridspec(3, 8)
+    ax = fig.add_subplot(grid[:2, :3])
+    ax.imshow(image, cmap="gray")
+    top, left, (w, h) = region
+    ax.add_patch(Rectangle((left, top), w, h, fill=False, color="red", lw=1.5))
+    ax.set_title("input (red: region simulated in hardware)")
+    ax.axis("off")
+    ax = fig.add_subplot(grid[2, :3])
+    tiles = np.ones((2 * 5, 12 * 5)) * 0.5
+    for n in range(min(24, len(fields))):
+        r, c = divmod(n, 12)
+        tiles[r * 5:r * 5 + 4, c * 5:c * 5 + 4] = fields[n]
+    ax.imshow(tiles, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    ax.set_title("the 24 most used binary receptive fields")
+    ax.axis("off")
+    window = (slice(90, 218), slice(150, 278))       # a 128 x 128 crop: head and camera
+    for n, k in enumerate([0, 1, 2, 3, 4, 8, 16, 32, 64, 99]):
+        ax = fig.add_subplot(grid[n // 5, 3 + n % 5])
+        ax.imshow(bits[window + (k,)], cmap="gray", interpolation="nearest")
+        ax.set_title(f"PFV bit {k} (crop)", fontsize=9)
+        ax.axis("off")
+    ax = fig.add_subplot(grid[2, 3:])
+    ax.imshow(bits.sum(-1), cmap="viridis")
+    ax.set_title("active fields per pixel")
+    ax.axis("off")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
