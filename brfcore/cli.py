@@ -77,11 +77,8 @@ def cmd_sim_distance(args):
     frame = crop(load_image(args.image), args.size)
     case = distance_case(params, dictionary, frame, idle=args.idle,
                          backpressure=args.backpressure, seed=args.seed)
-    kwargs = {"waves": args.waves} if args.waves else {}
-    if args.waves and args.simulator != "amaranth":
-        kwargs = {"waves": True}
     result = run_case(case, PatchDistance(params, dictionary=dictionary), args.simulator,
-                      **kwargs)
+                      waves=args.waves)
     mismatches, first = compare(case, result)
     n = len(case.expected["o"])
     lat = [o - i for i, o in zip(result.input_cycles, result.output_cycles["o"])]
@@ -93,8 +90,8 @@ def cmd_sim_distance(args):
     if first:
         doc["first_mismatch"] = {"row_col": first[0].coord, "expected": first[0].expected,
                                  "got": first[0].got}
-    if getattr(result, "waves", None):
-        doc["waves"] = result.waves
+    if args.waves:
+        doc["waves"] = args.waves
     _emit(doc, args.json)
     return 1 if mismatches or result.violations else 0
 
@@ -148,7 +145,8 @@ def parser():
     p.add_argument("--backpressure", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dictionary")
-    p.add_argument("--waves", help="Amaranth: VCD path; cocotb: any value keeps the trace")
+    p.add_argument("--waves", metavar="PATH",
+                   help="write the trace there (VCD; FST from Icarus)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_sim_distance)
 

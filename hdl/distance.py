@@ -29,10 +29,16 @@ def field_load_layout(params):
     })
 
 
-def _initial_fields(params, dictionary):
+def _initial_fields(component, params, dictionary):
+    """The reset value of the K fields; a dictionary that does not fit raises
+    (and the half-made component is not reported as unused)."""
     if dictionary is None:
         return [0] * params.num_fields
-    dictionary.check(params)
+    try:
+        dictionary.check(params)
+    except Exception:
+        component._MustUse__silence = True
+        raise
     return [int(f) for f in dictionary.fields]
 
 
@@ -54,7 +60,7 @@ class HammingDistance(wiring.Component):
 
     def __init__(self, params, *, dictionary=None):
         self.params = params
-        self._init = _initial_fields(params, dictionary)
+        self._init = _initial_fields(self, params, dictionary)
         super().__init__({
             "i": In(stream.Signature(unsigned(params.patch_bits))),
             "o": Out(stream.Signature(distance_layout(params))),
@@ -107,7 +113,7 @@ class PatchDistance(wiring.Component):
     def __init__(self, params, *, dictionary=None):
         self.params = params
         self._dictionary = dictionary
-        _initial_fields(params, dictionary)
+        _initial_fields(self, params, dictionary)
         super().__init__({
             "i": In(stream.Signature(patch_layout(params))),
             "o": Out(stream.Signature(distance_layout(params))),

@@ -60,11 +60,11 @@ def _build_root():
     return Path(os.environ.get("BRFCORE_BUILD_DIR", "build")).resolve() / "sim"
 
 
-def simulate_verilog(component, config, simulator, *, name="top", waves=False):
+def simulate_verilog(component, config, simulator, *, name="top", waves=None):
     """Run `config` on the component's Verilog under `simulator`; a BenchResult.
 
-    With `waves`, the run's trace (FST on Icarus, VCD on Verilator) is kept in
-    the returned result's `waves` attribute path.
+    `waves`: a path to keep the run's trace at (FST from Icarus, VCD from
+    Verilator), or None.
     """
     if simulator not in SIMULATORS:
         raise ValueError(f"simulator {simulator!r} is not supported: allowed "
@@ -73,7 +73,7 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=False):
     _environment()
     from cocotb_tools.runner import get_runner
     text = emit_verilog(component, name)
-    key = hashlib.sha256(f"{simulator}\0{waves}\0{name}\0{text}".encode()).hexdigest()[:16]
+    key = hashlib.sha256(f"{simulator}\0{bool(waves)}\0{name}\0{text}".encode()).hexdigest()[:16]
     build_dir = _build_root() / f"{simulator}-{name}-{key}"
     build_dir.mkdir(parents=True, exist_ok=True)
     source = build_dir / f"{name}.v"
@@ -84,7 +84,7 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=False):
         if not source.exists() or source.read_text() != text:
             source.write_text(text)
         runner.build(sources=[source], hdl_toplevel=name, build_dir=build_dir,
-                     build_args=build_args, waves=waves, timescale=("1ns", "1ps"),
+                     build_args=build_args, waves=bool(waves), timescale=("1ns", "1ps"),
                      log_file=build_dir / "build.log")
     test_dir = Path(tempfile.mkdtemp(prefix="run-", dir=build_dir))
     config_path, result_path = test_dir / "config.json", test_dir / "result.json"
@@ -92,7 +92,7 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=False):
     from .cocotb_bench import CONFIG_ENV, RESULT_ENV
     try:
         runner.test(test_module="brfcore.sim.cocotb_bench", hdl_toplevel=name,
-                    build_dir=build_dir, test_dir=test_dir, waves=waves,
+                    build_dir=build_dir, test_dir=test_dir, waves=bool(waves),
                     timescale=("1ns", "1ps"), log_file=test_dir / "sim.log",
                     extra_env={CONFIG_ENV: str(config_path), RESULT_ENV: str(result_path)})
     except SystemExit as e:
@@ -106,9 +106,12 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=False):
     if "error" in doc:
         raise SimulationTimeout(f"{simulator}: {doc['error']}")
     result = BenchResult.from_json(doc)
-    if waves:
-        result.waves = str(next(iter(sorted(test_dir.glob("*.fst")) +
-                                     sorted(test_dir.glob("*.vcd"))), test_dir))
-    else:
-        shutil.rmtree(test_dir, ignore_errors=True)
+    if waves:    # Verilator dumps in the run's folder, Icarus in the build's
+        traces = [test_dir / "dump.vcd", build_dir / f"{name}.fst"]
+        trace = next((t for t in traces if t.exists()), None)
+        if trace is None:
+            raise RuntimeError(f"{simulator} wrote no trace in {test_dir} or {build_dir}")
+        Path(waves).parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(trace, waves)
+    shutil.rmtree(test_dir, ignore_errors=True)
     return result

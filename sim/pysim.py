@@ -1,5 +1,7 @@
 """Run a stream component in Amaranth's simulator under the shared cycle engine."""
 
+from pathlib import Path
+
 from amaranth.hdl import Value
 from amaranth.sim import Simulator
 
@@ -46,6 +48,7 @@ def simulate_amaranth(component, config, *, waves=None):
 
     sim.add_testbench(bench)
     if waves:
+        Path(waves).parent.mkdir(parents=True, exist_ok=True)
         with sim.write_vcd(str(waves)):
             sim.run()
     else:

@@ -77,3 +77,13 @@ def test_mismatched_dictionary_rejected(dictionary):
         PatchDistance(CoreParams(num_fields=50), dictionary=dictionary)
     with pytest.raises(DictionaryError):
         HammingDistance(CoreParams(patch_size=3), dictionary=dictionary)
+
+
+@pytest.mark.parametrize("simulator, suffix", [("amaranth", "vcd"), ("icarus", "fst")])
+def test_waves_on_request(simulator, suffix, params, dictionary, camera, tmp_path):
+    case = distance_case(params, dictionary, camera[:5, :6])
+    path = tmp_path / "sub" / f"trace.{suffix}"
+    result = run_case(case, PatchDistance(params, dictionary=dictionary), simulator,
+                      waves=path)
+    assert_matches(case, result)
+    assert path.stat().st_size > 1000

@@ -1,0 +1,40 @@
+import json
+
+import pytest
+
+from brfcore.cli import main
+
+
+def _json(capsys):
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1, out                     # one JSON object, nothing else
+    return json.loads(out[0])
+
+
+def test_sim_distance_json(capsys):
+    assert main(["sim", "distance", "--size", "12x8", "--idle", "0.3",
+                 "--backpressure", "0.3", "--json"]) == 0
+    doc = _json(capsys)
+    assert doc["patches"] == 9 * 5 and doc["mismatches"] == 0
+    assert doc["latency_cycles"] == doc["latency_model"] == 3
+
+
+def test_bench_model_json(capsys):
+    assert main(["bench", "model", "--repeat", "1", "--json"]) == 0
+    doc = _json(capsys)
+    assert doc["frame"] == "640x512"
+    assert doc["ratio"] == pytest.approx(doc["pfv_ms"] / doc["lbp_ms"], rel=1e-2)
+
+
+def test_corrupt_dictionary_is_a_clear_error(tmp_path, capsys):
+    bad = tmp_path / "d.json"
+    bad.write_text("{")
+    assert main(["extract", "camera", "-o", str(tmp_path / "v.npy"),
+                 "--dictionary", str(bad)]) == 2
+    assert "brfcore: error: not a dictionary file" in capsys.readouterr().err
+
+
+def test_extract_writes_volume(tmp_path, capsys):
+    import numpy as np
+    assert main(["extract", "coins", "-o", str(tmp_path / "v.npy")]) == 0
+    assert np.load(tmp_path / "v.npy").shape == (303, 384, 13)
