@@ -10,13 +10,9 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arith import tree_sum
+from .layouts import patch_layout
 
 __all__ = ["PatchBinarizer", "patch_layout"]
-
-
-def patch_layout(params):
-    """A W x W patch, element t = i*W + j, row i and column j of the patch."""
-    return data.ArrayLayout(unsigned(params.pixel_bits), params.patch_bits)
 
 
 class PatchBinarizer(wiring.Component):

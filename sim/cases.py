@@ -12,7 +12,8 @@ from ..model.extract import distances
 from .bits import pack_rows, unpack_rows
 from .engine import BenchConfig
 
-__all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "run_case", "compare"]
+__all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
+           "run_case", "compare"]
 
 
 @dataclass
@@ -26,30 +27,35 @@ class Mismatch:
 
 @dataclass
 class Case:
-    """A BenchConfig with what every output must carry."""
+    """A BenchConfig with the words every output must carry."""
     config: BenchConfig
-    expected: dict                               # {port: (N, count) array}
-    elem_bits: dict                              # {port: bits of one element}
+    expected: dict                               # {port: [int]}
+    decode: dict = field(default_factory=dict)   # {port: word -> readable value}
     coords: dict = field(default_factory=dict)   # {port: [(row, col)] per output}
+    probes: dict = field(default_factory=dict)   # {"port.member": value at the end}
 
 
 def compare(case, result, *, limit=10):
     """(number of mismatching outputs, the first `limit` as Mismatch)."""
     count, shown = 0, []
     for port, expected in case.expected.items():
-        got_words = result.outputs[port]
-        got = unpack_rows(got_words, case.elem_bits[port], expected.shape[1]) \
-            if got_words else np.zeros((0, expected.shape[1]), np.uint64)
+        got = result.outputs[port]
         n = min(len(got), len(expected))
-        bad = np.flatnonzero((got[:n] != expected[:n]).any(axis=1)).tolist()
+        bad = [i for i in range(n) if got[i] != expected[i]]
         bad += list(range(n, max(len(got), len(expected))))        # missing or extra
         bad += [len(expected)] * result.extra.get(port, 0)
         count += len(bad)
+        decode = case.decode.get(port, lambda w: w)
         coords = case.coords.get(port, [])
         for i in bad[:max(0, limit - len(shown))]:
             shown.append(Mismatch(port, i, coords[i] if i < len(coords) else None,
-                                  expected[i].tolist() if i < len(expected) else None,
-                                  got[i].tolist() if i < len(got) else None))
+                                  decode(expected[i]) if i < len(expected) else None,
+                                  decode(got[i]) if i < len(got) else None))
+    for name, want in case.probes.items():
+        if result.probes.get(name) != want:
+            count += 1
+            if len(shown) < limit:
+                shown.append(Mismatch(name, 0, None, want, result.probes.get(name)))
     return count, shown
 
 
@@ -91,7 +97,40 @@ def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressur
     config = BenchConfig(inputs=inputs, outputs={"o": len(patches)}, idle=idle,
                          backpressure=backpressure, seed=seed,
                          max_cycles=20 * (len(inputs) + 100))
-    return Case(config, {"o": expected}, {"o": params.dist_bits}, {"o": coords})
+    k, bits = params.num_fields, params.dist_bits
+    return Case(config, {"o": pack_rows(expected, bits)},
+                {"o": lambda word: unpack_rows([word], bits, k)[0].tolist()}, {"o": coords})
+
+
+def take_patch_case(params, events, *, idle=0.0, backpressure=0.0, seed=0):
+    """A pixel stream (model.video events) through TakePatch."""
+    from ..hdl.layouts import video_layout
+    from ..hdl.take_patch import patch_item_layout
+    from ..model.video import take_patch_items
+    items, frames, errors, last_error = take_patch_items(events, params)
+    layout, video = patch_item_layout(params), video_layout(params)
+    inputs = [("i", video.const({"pixel": px, "sof": int(a), "eol": int(b), "eof": int(c)})
+               .as_value().value) for px, a, b, c in events]
+    expected = [layout.const({"patch": list(it.patch), "tag": {
+        "row": it.row, "col": it.col, "first": int(it.first), "last": int(it.last),
+        "border": int(it.border), "error": int(it.error)}}).as_value().value for it in items]
+    config = BenchConfig(inputs=inputs, outputs={"o": len(items)}, idle=idle,
+                         backpressure=backpressure, seed=seed,
+                         max_cycles=20 * (len(inputs) + len(items) + 100),
+                         probes=["status.frames", "status.errors", "status.last_error",
+                                 "status.in_frame"])
+    return Case(config, {"o": expected}, {"o": lambda w: _describe(layout, w)},
+                {"o": [(it.row, it.col) for it in items]},
+                {"status.frames": frames, "status.errors": errors,
+                 "status.last_error": int(last_error), "status.in_frame": 0})
+
+
+def _describe(layout, word):
+    value = layout.const(word)
+    tag = value.tag
+    return {"row": tag.row, "col": tag.col, "first": tag.first, "last": tag.last,
+            "border": tag.border, "error": tag.error,
+            "patch": [value.patch[t] for t in range(len(value.patch))]}
 
 
 def reload_writes(n, dictionary):

@@ -31,12 +31,13 @@ class BenchConfig:
     max_cycles: int = 1_000_000
     drain_cycles: int = 16
     idle_ports: list = field(default_factory=list)   # input streams held idle throughout
+    probes: list = field(default_factory=list)       # "port.member" read after the run
 
     def to_json(self):
         return {"inputs": [[p, int(v)] for p, v in self.inputs], "outputs": self.outputs,
                 "idle": self.idle, "backpressure": self.backpressure, "seed": self.seed,
                 "max_cycles": self.max_cycles, "drain_cycles": self.drain_cycles,
-                "idle_ports": self.idle_ports}
+                "idle_ports": self.idle_ports, "probes": self.probes}
 
     @classmethod
     def from_json(cls, doc):
@@ -53,6 +54,7 @@ class BenchResult:
     extra: dict = field(default_factory=dict)              # {port: count past expected}
     violations: list = field(default_factory=list)         # stream rule breaches seen
     cycles: int = 0                                        # cycles until the last output
+    probes: dict = field(default_factory=dict)             # {"port.member": int}
 
     def to_json(self):
         return self.__dict__
@@ -146,9 +148,11 @@ async def run_bench(io, config):
             done_at = cycle
             result.cycles = cycle + 1
         if done_at is not None and cycle - done_at >= config.drain_cycles:
-            return result
+            break
         await io.end_cycle()
     if done_at is not None:
+        for name in config.probes:
+            result.probes[name] = io.get(*name.split("."))
         return result
     got = {p: len(v) for p, v in result.outputs.items()}
     raise SimulationTimeout(
