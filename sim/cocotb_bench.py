@@ -9,7 +9,8 @@ import os
 
 import cocotb
 from cocotb.clock import Clock
-from cocotb.triggers import FallingEdge, ReadOnly, RisingEdge
+from cocotb.triggers import FallingEdge, First, ReadOnly, RisingEdge, Timer
+from cocotb.utils import get_sim_time
 
 from .engine import BenchConfig, SimulationTimeout, run_bench
 
@@ -23,8 +24,14 @@ class _CocotbIO:
     def set(self, port, member, value):
         getattr(self.dut, f"{port}__{member}").value = value
 
-    def get(self, port, member):
-        return int(getattr(self.dut, f"{port}__{member}").value)
+    def set_top(self, name, value):
+        getattr(self.dut, name).value = value
+
+    def _handle(self, port, member=None):
+        return getattr(self.dut, port if member is None else f"{port}__{member}")
+
+    def get(self, port, member=None):
+        return int(self._handle(port, member).value)
 
     async def begin_cycle(self):
         await FallingEdge(self.dut.clk)
@@ -34,6 +41,17 @@ class _CocotbIO:
 
     async def end_cycle(self):
         pass
+
+    async def wait_until(self, port, member, max_cycles):
+        # one trigger, not a Python step per cycle: the simulator runs natively
+        start = get_sim_time("ns")
+        signal = self._handle(port, member)
+        if not int(signal.value):
+            await First(RisingEdge(signal), Timer(max_cycles * 10, "ns"))
+        await ReadOnly()
+        if not int(signal.value):
+            return None
+        return int((get_sim_time("ns") - start) // 10)
 
 
 @cocotb.test()

@@ -69,7 +69,8 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=None):
     if simulator not in SIMULATORS:
         raise ValueError(f"simulator {simulator!r} is not supported: allowed "
                          f"{', '.join(SIMULATORS)}")
-    config = complete_config(component, config)
+    if not config.until:
+        config = complete_config(component, config)
     _environment()
     from cocotb_tools.runner import get_runner
     text = emit_verilog(component, name)

@@ -32,12 +32,15 @@ class BenchConfig:
     drain_cycles: int = 16
     idle_ports: list = field(default_factory=list)   # input streams held idle throughout
     probes: list = field(default_factory=list)       # "port.member" read after the run
+    until: str = ""             # "port.member": no streams, run until this flag is 1
+    constants: dict = field(default_factory=dict)    # {top-level input: value} held throughout
 
     def to_json(self):
         return {"inputs": [[p, int(v)] for p, v in self.inputs], "outputs": self.outputs,
                 "idle": self.idle, "backpressure": self.backpressure, "seed": self.seed,
                 "max_cycles": self.max_cycles, "drain_cycles": self.drain_cycles,
-                "idle_ports": self.idle_ports, "probes": self.probes}
+                "idle_ports": self.idle_ports, "probes": self.probes, "until": self.until,
+                "constants": self.constants}
 
     @classmethod
     def from_json(cls, doc):
@@ -62,6 +65,11 @@ class BenchResult:
     @classmethod
     def from_json(cls, doc):
         return cls(**doc)
+
+
+def _probe(io, name):
+    port, _, member = name.partition(".")
+    return io.get(port, member or None)
 
 
 def stream_ports(component):
@@ -93,8 +101,21 @@ async def run_bench(io, config):
     """Run `config` through `io`, an adapter with:
 
     set(port, member, value), get(port, member) -> int,
-    async begin_cycle(), async settle(), async end_cycle().
+    async begin_cycle(), async settle(), async end_cycle(),
+    async wait_until(port, member, max_cycles) -> cycles or None,
+    set_top(name, value).
     """
+    for name, value in config.constants.items():
+        io.set_top(name, value)
+    if config.until:
+        port, _, member = config.until.partition(".")
+        cycles = await io.wait_until(port, member or None, config.max_cycles)
+        if cycles is None:
+            raise SimulationTimeout(f"{config.until} not set in {config.max_cycles} cycles")
+        result = BenchResult(cycles=cycles)
+        for name in config.probes:
+            result.probes[name] = _probe(io, name)
+        return result
     rng_in = random.Random(config.seed)
     rng_out = {p: random.Random(f"{config.seed}/{p}") for p in config.outputs}
     result = BenchResult(outputs={p: [] for p in config.outputs},
@@ -152,7 +173,7 @@ async def run_bench(io, config):
         await io.end_cycle()
     if done_at is not None:
         for name in config.probes:
-            result.probes[name] = io.get(*name.split("."))
+            result.probes[name] = _probe(io, name)
         return result
     got = {p: len(v) for p, v in result.outputs.items()}
     raise SimulationTimeout(

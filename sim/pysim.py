@@ -14,13 +14,17 @@ class _AmaranthIO:
     def __init__(self, ctx, component):
         self.ctx, self.component = ctx, component
 
-    def _signal(self, port, member):
-        return Value.cast(getattr(getattr(self.component, port), member))
+    def _signal(self, port, member=None):
+        owner = getattr(self.component, port)
+        return Value.cast(owner if member is None else getattr(owner, member))
 
     def set(self, port, member, value):
         self.ctx.set(self._signal(port, member), value)
 
-    def get(self, port, member):
+    def set_top(self, name, value):
+        self.ctx.set(getattr(self.component, name), value)
+
+    def get(self, port, member=None):
         return self.ctx.get(self._signal(port, member))
 
     async def begin_cycle(self):
@@ -32,13 +36,21 @@ class _AmaranthIO:
     async def end_cycle(self):
         await self.ctx.tick()
 
+    async def wait_until(self, port, member, max_cycles):  # member None: a top-level signal
+        for cycle in range(max_cycles):
+            if self.get(port, member):
+                return cycle
+            await self.ctx.tick()
+        return None
+
 
 def simulate_amaranth(component, config, *, waves=None):
     """Simulate `component` on `config` (a BenchConfig); returns a BenchResult.
 
     `waves`: a path for a VCD file of the run, or None.
     """
-    config = complete_config(component, config)
+    if not config.until:
+        config = complete_config(component, config)
     sim = Simulator(component)
     sim.add_clock(10e-9)
     box = {}
