@@ -77,14 +77,14 @@ def cmd_sim_distance(args):
     frame = crop(load_image(args.image), args.size)
     case = distance_case(params, dictionary, frame, idle=args.idle,
                          backpressure=args.backpressure, seed=args.seed)
-    result = run_case(case, PatchDistance(params, dictionary=dictionary), args.simulator,
-                      waves=args.waves)
+    dut = PatchDistance(params, dictionary=dictionary)
+    result = run_case(case, dut, args.simulator, waves=args.waves)
     mismatches, first = compare(case, result)
     n = len(case.expected["o"])
     lat = [o - i for i, o in zip(result.input_cycles, result.output_cycles["o"])]
     doc = {"simulator": args.simulator, "patches": n, "mismatches": mismatches,
            "cycles": result.cycles, "cycles_per_patch": round(result.cycles / n, 4),
-           "latency_cycles": min(lat), "latency_model": PatchDistance.latency,
+           "latency_cycles": min(lat), "latency_model": dut.latency,
            "idle": args.idle, "backpressure": args.backpressure,
            "protocol_violations": len(result.violations)}
     if first:

@@ -33,7 +33,8 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
     frame = image[top:top + region[1], left:left + region[0]]
     case = distance_case(params, dictionary, frame, idle=0.2, backpressure=0.2, seed=1)
     start = time.perf_counter()
-    result = run_case(case, PatchDistance(params, dictionary=dictionary), simulator)
+    dut = PatchDistance(params, dictionary=dictionary)
+    result = run_case(case, dut, simulator)
     sim_s = time.perf_counter() - start
     mismatches, _ = compare(case, result)
     exact = disagreement([image], dictionary, params)
@@ -52,7 +53,7 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
                                 "height": region[1]},
                      "patches": len(case.expected["o"]), "mismatches": mismatches,
                      "protocol_violations": len(result.violations),
-                     "cycles": result.cycles, "latency_cycles": PatchDistance.latency,
+                     "cycles": result.cycles, "latency_cycles": dut.latency,
                      "idle": 0.2, "backpressure": 0.2, "wall_s": round(sim_s, 2)},
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -12,7 +12,16 @@ from amaranth.lib.wiring import In, Out
 from .arith import tree_sum
 from .layouts import patch_layout
 
-__all__ = ["PatchBinarizer", "patch_layout"]
+__all__ = ["PatchBinarizer", "patch_in_layout", "code_layout"]
+
+
+def patch_in_layout(params, tag=unsigned(0)):
+    return data.StructLayout({"patch": patch_layout(params), "tag": tag})
+
+
+def code_layout(params, tag=unsigned(0)):
+    """A binary patch PB (bit t for pixel t) and its tag."""
+    return data.StructLayout({"code": unsigned(params.patch_bits), "tag": tag})
 
 
 class PatchBinarizer(wiring.Component):
@@ -20,47 +29,49 @@ class PatchBinarizer(wiring.Component):
 
     Members
     -------
-    i : In(stream.Signature(patch_layout(params)))
-        Patches; pixel t = i*W + j.
-    o : Out(stream.Signature(unsigned(T)))
-        The binary patch PB, bit t for pixel t.
+    i : In(stream.Signature(patch_in_layout(params, tag)))
+        Patches (pixel t = i*W + j) and what travels with them.
+    o : Out(stream.Signature(code_layout(params, tag)))
+        The binary patch PB, bit t for pixel t, and the tag.
     busy : Out(1)
         A patch is inside the block (in either stage).
     """
 
     latency = 2
 
-    def __init__(self, params):
+    def __init__(self, params, *, tag=unsigned(0)):
         self.params = params
         super().__init__({
-            "i": In(stream.Signature(patch_layout(params))),
-            "o": Out(stream.Signature(unsigned(params.patch_bits))),
+            "i": In(stream.Signature(patch_in_layout(params, tag))),
+            "o": Out(stream.Signature(code_layout(params, tag))),
             "busy": Out(1),
         })
 
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        pixels = Signal(patch_layout(p))
+        held = Signal()                       # stage 1 holds a patch, its sum and tag
+        patch = Signal.like(self.i.payload)
         total = Signal(p.patch_sum_bits)
-        held = Signal()                       # stage 1 holds a patch
         advance = ~self.o.valid | self.o.ready
 
         m.d.comb += [
             self.i.ready.eq(~held | advance),
             self.busy.eq(held | self.o.valid),
         ]
+        pixels = self.i.payload.patch
         with m.If(self.i.valid & self.i.ready):
-            m.d.sync += [held.eq(1), pixels.eq(self.i.payload),
-                         total.eq(tree_sum([self.i.payload[t] for t in range(p.patch_bits)]))]
+            m.d.sync += [held.eq(1), patch.eq(self.i.payload),
+                         total.eq(tree_sum([pixels[t] for t in range(p.patch_bits)]))]
         with m.Elif(advance):
             m.d.sync += held.eq(0)
 
         with m.If(held & advance):
             m.d.sync += [
                 self.o.valid.eq(1),
-                self.o.payload.eq(
-                    Cat(pixels[t] * p.patch_bits >= total for t in range(p.patch_bits))),
+                self.o.payload.code.eq(Cat(patch.patch[t] * p.patch_bits >= total
+                                           for t in range(p.patch_bits))),
+                self.o.payload.tag.eq(patch.tag),
             ]
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)

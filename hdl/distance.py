@@ -1,24 +1,31 @@
 """Hamming distances to K binary receptive fields: DV_k = popcount(PB ^ D_k).
 
 The dictionary is a register file of K T-bit fields written through `load`
-at run time (paper: "the entries can be updated any time"). Legal: T = W*W
-for 2 <= W <= 8, 1 <= K <= 1024. One registered stage: latency 1 cycle, one
-patch per cycle, all K distances in parallel.
+at run time. Folding: `fold` XOR + popcount units (1..K) compute the K
+distances of a patch in C = ceil(K / fold) cycles, so a patch is taken every
+C cycles (the paper shares 20 units over K = 100: C = 5). Latency 1 cycle
+unfolded (fold = K), C + 1 folded.
+Legal: T = W*W for 2 <= W <= 8, 1 <= K <= 1024, 1 <= fold <= K.
 """
 
-from amaranth.hdl import Array, Module, Signal, unsigned
+from amaranth.hdl import Array, Cat, Const, Module, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arith import popcount
-from .binarize import PatchBinarizer, patch_layout
+from .binarize import PatchBinarizer, code_layout, patch_in_layout
 
-__all__ = ["HammingDistance", "PatchDistance", "distance_layout", "field_load_layout"]
+__all__ = ["HammingDistance", "PatchDistance", "distance_layout", "dv_layout",
+           "field_load_layout"]
 
 
 def distance_layout(params):
     """DV: K distances of dist_bits each, element k for field k."""
     return data.ArrayLayout(unsigned(params.dist_bits), params.num_fields)
+
+
+def dv_layout(params, tag=unsigned(0)):
+    return data.StructLayout({"dv": distance_layout(params), "tag": tag})
 
 
 def field_load_layout(params):
@@ -29,12 +36,16 @@ def field_load_layout(params):
     })
 
 
-def _initial_fields(component, params, dictionary):
-    """The reset value of the K fields; a dictionary that does not fit raises
-    (and the half-made component is not reported as unused)."""
-    if dictionary is None:
-        return [0] * params.num_fields
+def _check(component, params, dictionary, fold):
+    """The reset value of the K fields; bad arguments raise (and the half-made
+    component is not reported as unused)."""
     try:
+        if isinstance(fold, bool) or not isinstance(fold, int) or \
+                not 1 <= fold <= params.num_fields:
+            raise ValueError(f"fold = {fold!r} is out of range: allowed 1..{params.num_fields} "
+                             f"(num_fields)")
+        if dictionary is None:
+            return [0] * params.num_fields
         dictionary.check(params)
     except Exception:
         component._MustUse__silence = True
@@ -47,43 +58,80 @@ class HammingDistance(wiring.Component):
 
     Members
     -------
-    i : In(stream.Signature(unsigned(T)))
-        Binary patches PB.
-    o : Out(stream.Signature(distance_layout(params)))
-        DV, computed with the dictionary as it is on the cycle PB is accepted.
+    i : In(stream.Signature(code_layout(params, tag)))
+        Binary patches PB and their tags.
+    o : Out(stream.Signature(dv_layout(params, tag)))
+        DV and the tag.
     load : In(stream.Signature(field_load_layout(params)))
-        Dictionary writes; always ready; an index >= K is ignored. A write
-        takes effect for patches accepted on later cycles.
+        Dictionary writes; always ready; an index >= K is ignored. With
+        fold = K a write counts for patches accepted on later cycles; with
+        fold < K keep writes away from `busy` (PatchDistance does).
+    busy : Out(1)
+        A patch is being compared with the fields (fold < K only).
     """
 
-    latency = 1
-
-    def __init__(self, params, *, dictionary=None):
+    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0)):
         self.params = params
-        self._init = _initial_fields(self, params, dictionary)
+        self.fold = params.num_fields if fold is None else fold
+        self._init = _check(self, params, dictionary, self.fold)
+        self.cycles_per_patch = -(-params.num_fields // self.fold)
+        self.latency = 1 if self.cycles_per_patch == 1 else self.cycles_per_patch + 1
         super().__init__({
-            "i": In(stream.Signature(unsigned(params.patch_bits))),
-            "o": Out(stream.Signature(distance_layout(params))),
+            "i": In(stream.Signature(code_layout(params, tag))),
+            "o": Out(stream.Signature(dv_layout(params, tag))),
             "load": In(stream.Signature(field_load_layout(params))),
+            "busy": Out(1),
         })
 
     def elaborate(self, platform):
         m = Module()
-        p = self.params
+        p, fold, groups = self.params, self.fold, self.cycles_per_patch
         fields = Array(Signal(p.patch_bits, init=init, name=f"field{k}")
                        for k, init in enumerate(self._init))
-
         m.d.comb += self.load.ready.eq(1)
         with m.If(self.load.valid & (self.load.payload.index < p.num_fields)):
             m.d.sync += fields[self.load.payload.index].eq(self.load.payload.field)
 
-        m.d.comb += self.i.ready.eq(~self.o.valid | self.o.ready)
-        with m.If(self.i.valid & self.i.ready):
-            m.d.sync += self.o.valid.eq(1)
-            m.d.sync += [self.o.payload[k].eq(popcount(self.i.payload ^ f))
-                         for k, f in enumerate(fields)]
+        o_free = ~self.o.valid | self.o.ready
+        if groups == 1:
+            m.d.comb += self.i.ready.eq(o_free)
+            with m.If(self.i.valid & self.i.ready):
+                m.d.sync += [self.o.valid.eq(1), self.o.payload.tag.eq(self.i.payload.tag)]
+                m.d.sync += [self.o.payload.dv[k].eq(popcount(self.i.payload.code ^ f))
+                             for k, f in enumerate(fields)]
+            with m.Elif(self.o.ready):
+                m.d.sync += self.o.valid.eq(0)
+            return m
+
+        # folded: group g compares fields g*fold .. g*fold+fold-1, one group a cycle
+        padded = list(fields) + [Const(0, p.patch_bits)] * (groups * fold - p.num_fields)
+        group_fields = Array(Cat(*padded[g * fold:(g + 1) * fold]) for g in range(groups))
+        busy, g = Signal(), Signal(range(groups))
+        work = Signal.like(self.i.payload)
+        dv = Signal(data.ArrayLayout(unsigned(p.dist_bits), groups * fold))
+        current = group_fields[g]
+        group_dv = [popcount(work.code ^ current[u * p.patch_bits:(u + 1) * p.patch_bits])
+                    for u in range(fold)]
+        last = busy & (g == groups - 1) & o_free
+
+        m.d.comb += [self.busy.eq(busy), self.i.ready.eq(~busy | last)]
+        with m.Switch(g):
+            for group in range(groups):
+                with m.Case(group):
+                    m.d.sync += [dv[group * fold + u].eq(group_dv[u]) for u in range(fold)]
+        with m.If(busy & (g != groups - 1)):
+            m.d.sync += g.eq(g + 1)
+        with m.If(last):
+            m.d.sync += [self.o.valid.eq(1), self.o.payload.tag.eq(work.tag), busy.eq(0),
+                         g.eq(0)]
+            for k in range(p.num_fields):
+                group, unit = divmod(k, fold)
+                m.d.sync += self.o.payload.dv[k].eq(
+                    group_dv[unit] if group == groups - 1 else dv[k])
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
+        with m.If(self.i.valid & self.i.ready):
+            m.d.sync += [work.eq(self.i.payload), busy.eq(1), g.eq(0)]
         return m
 
 
@@ -97,43 +145,50 @@ class PatchDistance(wiring.Component):
 
     Members
     -------
-    i : In(stream.Signature(patch_layout(params)))
-    o : Out(stream.Signature(distance_layout(params)))
+    i : In(stream.Signature(patch_in_layout(params, tag)))
+    o : Out(stream.Signature(dv_layout(params, tag)))
     load : In(stream.Signature(field_load_layout(params)))
+    busy : Out(1)
+        A patch is inside the block.
     """
 
-    latency = PatchBinarizer.latency + HammingDistance.latency
-
-    @classmethod
-    def expected_cycles(cls, patches):
-        """Cycles from the first patch offered to the last DV taken, with no idle
-        input and an always-ready output: one patch per cycle plus the latency."""
-        return patches + cls.latency
-
-    def __init__(self, params, *, dictionary=None):
+    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0)):
         self.params = params
-        self._dictionary = dictionary
-        _initial_fields(self, params, dictionary)
+        self._dictionary, self._tag = dictionary, tag
+        self.fold = params.num_fields if fold is None else fold
+        _check(self, params, dictionary, self.fold)
+        self.cycles_per_patch = -(-params.num_fields // self.fold)
+        c = self.cycles_per_patch
+        self.latency = PatchBinarizer.latency + (1 if c == 1 else c + 1)
         super().__init__({
-            "i": In(stream.Signature(patch_layout(params))),
-            "o": Out(stream.Signature(distance_layout(params))),
+            "i": In(stream.Signature(patch_in_layout(params, tag))),
+            "o": Out(stream.Signature(dv_layout(params, tag))),
             "load": In(stream.Signature(field_load_layout(params))),
+            "busy": Out(1),
         })
+
+    def expected_cycles(self, patches):
+        """Cycles from the first patch offered to the last DV taken, with no idle
+        input and an always-ready output: a patch every C cycles, plus the
+        latency."""
+        return (patches - 1) * self.cycles_per_patch + self.latency + 1
 
     def elaborate(self, platform):
         m = Module()
-        m.submodules.binarize = binarize = PatchBinarizer(self.params)
-        m.submodules.distance = distance = HammingDistance(self.params,
-                                                           dictionary=self._dictionary)
+        m.submodules.binarize = binarize = PatchBinarizer(self.params, tag=self._tag)
+        m.submodules.distance = distance = HammingDistance(
+            self.params, dictionary=self._dictionary, fold=self.fold, tag=self._tag)
         wiring.connect(m, binarize.o, distance.i)
         wiring.connect(m, distance.o, wiring.flipped(self.o))
 
+        inside = binarize.busy | distance.busy
         m.d.comb += [
             binarize.i.payload.eq(self.i.payload),
             binarize.i.valid.eq(self.i.valid & ~self.load.valid),
             self.i.ready.eq(binarize.i.ready & ~self.load.valid),
             distance.load.payload.eq(self.load.payload),
-            distance.load.valid.eq(self.load.valid & ~binarize.busy),
-            self.load.ready.eq(~binarize.busy),
+            distance.load.valid.eq(self.load.valid & ~inside),
+            self.load.ready.eq(~inside),
+            self.busy.eq(inside | self.o.valid),
         ]
         return m

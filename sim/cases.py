@@ -69,7 +69,7 @@ def run_case(case, component, simulator, **kwargs):
 
 
 def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressure=0.0,
-                  seed=0):
+                  seed=0, cycles_per_patch=1):
     """Every patch of `frame` through the binarize + distance stage.
 
     `writes` = [(n, index, field)]: dictionary writes offered just before the
@@ -96,7 +96,7 @@ def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressur
     coords = [(n // w_out + a, n % w_out + a) for n in range(len(patches))]
     config = BenchConfig(inputs=inputs, outputs={"o": len(patches)}, idle=idle,
                          backpressure=backpressure, seed=seed,
-                         max_cycles=20 * (len(inputs) + 100))
+                         max_cycles=20 * (len(inputs) * cycles_per_patch + 100))
     k, bits = params.num_fields, params.dist_bits
     return Case(config, {"o": pack_rows(expected, bits)},
                 {"o": lambda word: unpack_rows([word], bits, k)[0].tolist()}, {"o": coords})

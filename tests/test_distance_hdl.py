@@ -42,17 +42,19 @@ def test_verilog(simulator, reload_case, amaranth_run, params, dictionary):
 def test_cycle_model(params, dictionary, camera):
     """Always-ready output, no idle: one patch per cycle, constant latency."""
     case = distance_case(params, dictionary, camera[10:18, 10:30])
-    result = run_case(case, PatchDistance(params, dictionary=dictionary), "amaranth")
+    dut = PatchDistance(params, dictionary=dictionary)
+    result = run_case(case, dut, "amaranth")
     n = len(case.expected["o"])
     assert result.input_cycles == list(range(n))
-    assert result.output_cycles["o"] == [c + PatchDistance.latency for c in range(n)]
-    assert result.cycles == PatchDistance.expected_cycles(n)
+    assert result.output_cycles["o"] == [c + dut.latency for c in range(n)]
+    assert result.cycles == dut.expected_cycles(n)
     assert_matches(case, result)
 
 
-@pytest.mark.parametrize("w, k, pixel_bits", [
-    (2, 1, 8), (3, 7, 8), (4, 100, 10), (5, 256, 8), (6, 33, 16), (8, 4, 8)])
-def test_parameter_sweep(w, k, pixel_bits, camera):
+@pytest.mark.parametrize("w, k, pixel_bits, fold", [
+    (2, 1, 8, 1), (3, 7, 8, 7), (3, 7, 8, 3), (4, 100, 10, 20), (4, 16, 8, 1), (5, 256, 8, 256),
+    (6, 33, 16, 32), (8, 4, 8, 4)])
+def test_parameter_sweep(w, k, pixel_bits, fold, camera):
     p = CoreParams(patch_size=w, num_fields=k, pixel_bits=pixel_bits)
     rng = np.random.default_rng(w * k)
     frame = camera[200:200 + w + 5, 50:50 + w + 7].astype(np.int64) << (pixel_bits - 8)
@@ -61,8 +63,27 @@ def test_parameter_sweep(w, k, pixel_bits, camera):
     writes = [(3, k - 1, (1 << p.patch_bits) - 1), (4, 0, 0)]
     if k & (k - 1):                                   # an index >= K must be ignored
         writes.append((6, k, 0))
-    case = distance_case(p, d, frame, writes=writes, idle=0.25, backpressure=0.4, seed=k)
-    assert_matches(case, run_case(case, PatchDistance(p, dictionary=d), "amaranth"))
+    case = distance_case(p, d, frame, writes=writes, idle=0.25, backpressure=0.4, seed=k,
+                         cycles_per_patch=-(-k // fold))
+    assert_matches(case, run_case(case, PatchDistance(p, dictionary=d, fold=fold), "amaranth"))
+
+
+@pytest.mark.parametrize("fold", [100, 20, 7])
+def test_folded_cycle_model(fold, params, dictionary, camera):
+    """fold units: a patch every ceil(K / fold) cycles, the latency with it."""
+    case = distance_case(params, dictionary, camera[40:46, 40:52],
+                         cycles_per_patch=-(-100 // fold))
+    dut = PatchDistance(params, dictionary=dictionary, fold=fold)
+    result = run_case(case, dut, "amaranth")
+    assert_matches(case, result)
+    c = -(-100 // fold)
+    n = len(case.expected["o"])
+    # the binarizer's two stages take the first patches at once, then one each C cycles
+    buffered = 1 + (c > 1) * 2
+    assert result.input_cycles == list(range(buffered)) + [
+        buffered - 1 + (j - buffered + 1) * c for j in range(buffered, n)]
+    assert result.output_cycles["o"] == [j * c + dut.latency for j in range(n)]
+    assert result.cycles == dut.expected_cycles(n)
 
 
 def test_reset_dictionary_is_zero_without_one(params, camera):
@@ -70,6 +91,12 @@ def test_reset_dictionary_is_zero_without_one(params, camera):
     zero = Dictionary(4, np.zeros(params.num_fields, np.uint64))
     case = distance_case(params, zero, camera[:6, :8])
     assert_matches(case, run_case(case, PatchDistance(params), "amaranth"))
+
+
+def test_bad_fold_rejected(params):
+    for fold in (0, 101, 2.0):
+        with pytest.raises(ValueError, match=r"fold = .* is out of range: allowed 1..100"):
+            PatchDistance(params, fold=fold)
 
 
 def test_mismatched_dictionary_rejected(dictionary):
