@@ -29,10 +29,13 @@ def dv_layout(params, tag=unsigned(0)):
 
 
 def field_load_layout(params):
-    """One dictionary write: field `index` (0..K-1) becomes `field`."""
+    """One dictionary write: field `index` (0..K-1) becomes `field`; `commit`
+    asks for the written fields to be used from the next frame on (only where
+    the dictionary is double-buffered: FeatureExtractor)."""
     return data.StructLayout({
         "index": unsigned(params.field_index_bits),
         "field": unsigned(params.patch_bits),
+        "commit": unsigned(1),
     })
 
 
@@ -65,21 +68,28 @@ class HammingDistance(wiring.Component):
     load : In(stream.Signature(field_load_layout(params)))
         Dictionary writes; always ready; an index >= K is ignored. With
         fold = K a write counts for patches accepted on later cycles; with
-        fold < K keep writes away from `busy` (PatchDistance does).
+        fold < K keep writes away from `busy` (PatchDistance does). With
+        `double_buffered`, writes go to a shadow bank instead.
+    swap : In(1)
+        With `double_buffered`: the shadow bank becomes the active one (all K
+        fields at once); keep it away from `busy`.
     busy : Out(1)
         A patch is being compared with the fields (fold < K only).
     """
 
-    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0)):
+    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
+                 double_buffered=False):
         self.params = params
         self.fold = params.num_fields if fold is None else fold
         self._init = _check(self, params, dictionary, self.fold)
+        self.double_buffered = double_buffered
         self.cycles_per_patch = -(-params.num_fields // self.fold)
         self.latency = 1 if self.cycles_per_patch == 1 else self.cycles_per_patch + 1
         super().__init__({
             "i": In(stream.Signature(code_layout(params, tag))),
             "o": Out(stream.Signature(dv_layout(params, tag))),
             "load": In(stream.Signature(field_load_layout(params))),
+            "swap": In(1),
             "busy": Out(1),
         })
 
@@ -88,9 +98,15 @@ class HammingDistance(wiring.Component):
         p, fold, groups = self.params, self.fold, self.cycles_per_patch
         fields = Array(Signal(p.patch_bits, init=init, name=f"field{k}")
                        for k, init in enumerate(self._init))
+        written = fields
+        if self.double_buffered:
+            written = Array(Signal(p.patch_bits, init=init, name=f"shadow{k}")
+                            for k, init in enumerate(self._init))
+            with m.If(self.swap):
+                m.d.sync += [f.eq(w) for f, w in zip(fields, written)]
         m.d.comb += self.load.ready.eq(1)
         with m.If(self.load.valid & (self.load.payload.index < p.num_fields)):
-            m.d.sync += fields[self.load.payload.index].eq(self.load.payload.field)
+            m.d.sync += written[self.load.payload.index].eq(self.load.payload.field)
 
         o_free = ~self.o.valid | self.o.ready
         if groups == 1:
@@ -148,13 +164,20 @@ class PatchDistance(wiring.Component):
     i : In(stream.Signature(patch_in_layout(params, tag)))
     o : Out(stream.Signature(dv_layout(params, tag)))
     load : In(stream.Signature(field_load_layout(params)))
+        Dictionary writes, ordered with the patches as above; with
+        `double_buffered` they go to the shadow bank, always ready.
+    swap : In(1)
+        With `double_buffered`: the shadow bank becomes active; keep it away
+        from `busy`.
     busy : Out(1)
         A patch is inside the block.
     """
 
-    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0)):
+    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
+                 double_buffered=False):
         self.params = params
         self._dictionary, self._tag = dictionary, tag
+        self.double_buffered = double_buffered
         self.fold = params.num_fields if fold is None else fold
         _check(self, params, dictionary, self.fold)
         self.cycles_per_patch = -(-params.num_fields // self.fold)
@@ -164,6 +187,7 @@ class PatchDistance(wiring.Component):
             "i": In(stream.Signature(patch_in_layout(params, tag))),
             "o": Out(stream.Signature(dv_layout(params, tag))),
             "load": In(stream.Signature(field_load_layout(params))),
+            "swap": In(1),
             "busy": Out(1),
         })
 
@@ -177,18 +201,24 @@ class PatchDistance(wiring.Component):
         m = Module()
         m.submodules.binarize = binarize = PatchBinarizer(self.params, tag=self._tag)
         m.submodules.distance = distance = HammingDistance(
-            self.params, dictionary=self._dictionary, fold=self.fold, tag=self._tag)
+            self.params, dictionary=self._dictionary, fold=self.fold, tag=self._tag,
+            double_buffered=self.double_buffered)
         wiring.connect(m, binarize.o, distance.i)
         wiring.connect(m, distance.o, wiring.flipped(self.o))
 
         inside = binarize.busy | distance.busy
+        ordered = 0 if self.double_buffered else self.load.valid    # writes wait for patches
         m.d.comb += [
             binarize.i.payload.eq(self.i.payload),
-            binarize.i.valid.eq(self.i.valid & ~self.load.valid),
-            self.i.ready.eq(binarize.i.ready & ~self.load.valid),
+            binarize.i.valid.eq(self.i.valid & ~ordered),
+            self.i.ready.eq(binarize.i.ready & ~ordered),
             distance.load.payload.eq(self.load.payload),
-            distance.load.valid.eq(self.load.valid & ~inside),
-            self.load.ready.eq(~inside),
+            distance.swap.eq(self.swap),
             self.busy.eq(inside | self.o.valid),
         ]
+        if self.double_buffered:
+            m.d.comb += [distance.load.valid.eq(self.load.valid), self.load.ready.eq(1)]
+        else:
+            m.d.comb += [distance.load.valid.eq(self.load.valid & ~inside),
+                         self.load.ready.eq(~inside)]
         return m

@@ -66,11 +66,16 @@ class IntegerSqrt(wiring.Component):
             self._MustUse__silence = True
             raise ValueError(f"width must be an integer in 1..{MAX_WIDTH}, not {width!r}")
         self.width = width
-        self.latency = _root_bits(width)
+        self.latency = self.latency_for(width)
         super().__init__({
             "i": In(stream.Signature(radicand_layout(width, tag))),
             "o": Out(stream.Signature(isqrt_layout(width, tag))),
         })
+
+    @staticmethod
+    def latency_for(width):
+        """The latency of a `width`-bit IntegerSqrt: one stage per root bit."""
+        return _root_bits(width)
 
     def expected_cycles(self, n):
         """Cycles from the first of n >= 1 radicands offered to the last result

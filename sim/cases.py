@@ -3,6 +3,8 @@ the comparison that reports mismatches with their frame coordinates."""
 
 from dataclasses import dataclass, field
 
+from amaranth.lib import data
+
 import numpy as np
 
 from ..hdl.distance import field_load_layout
@@ -13,7 +15,7 @@ from .bits import pack_rows, unpack_rows
 from .engine import BenchConfig
 
 __all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
-           "run_case", "compare"]
+           "extractor_case", "run_case", "compare"]
 
 
 @dataclass
@@ -126,7 +128,7 @@ def take_patch_case(params, events, *, idle=0.0, backpressure=0.0, seed=0):
 
 
 def _describe(layout, word):
-    value = layout.const(word)
+    value = data.Const(layout, word)
     tag = value.tag
     return {"row": tag.row, "col": tag.col, "first": tag.first, "last": tag.last,
             "border": tag.border, "error": tag.error,
@@ -136,3 +138,63 @@ def _describe(layout, word):
 def reload_writes(n, dictionary):
     """Writes that load a whole dictionary before the n-th patch."""
     return [(n, k, int(f)) for k, f in enumerate(dictionary.fields)]
+
+
+def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
+                   backpressure=0.0, seed=0, cycles_per_pixel=1):
+    """A pixel stream through FeatureExtractor: the PFV of every item.
+
+    `frames_or_events`: a list of frames (2-D arrays) and/or event lists
+    (model.video). `loads` = [(frame index, dictionary, not_before cycle)]:
+    a whole dictionary written and committed (commit on the last write).
+    not_before None: written before that frame's first pixel is offered, so
+    that frame already sees it. A cycle: the writes are offered from that
+    cycle on, independently of the video (which must still be inside that
+    frame when the commit arrives): the frames after it see the new fields.
+    """
+    from ..hdl.layouts import pixel_tag_layout, video_layout
+    from ..hdl.threshold import pfv_layout
+    from ..model.extract import pfv_of_codes
+    from ..model.video import frame_events, take_patch_items
+    layout = pfv_layout(params, pixel_tag_layout(params))
+    video = video_layout(params)
+    load_layout = field_load_layout(params)
+    streams = [frame_events(f) if hasattr(f, "shape") else list(f) for f in frames_or_events]
+    active = {0: dictionary}
+    inputs, expected, coords = [], [], []
+    for n, events in enumerate(streams):
+        for at, new, not_before in loads:
+            if at == n:
+                last = new.num_fields - 1
+                inputs += [("load", load_layout.const({"index": k, "field": int(fv),
+                                                       "commit": int(k == last)})
+                            .as_value().value, *(() if not_before is None else (not_before,)))
+                           for k, fv in enumerate(new.fields)]
+                active[n + (not_before is not None)] = new
+        current = active[max(k for k in active if k <= n)]
+        inputs += [("i", video.const({"pixel": px, "sof": int(a), "eol": int(b),
+                                      "eof": int(c)}).as_value().value)
+                   for px, a, b, c in events]
+        items = take_patch_items(events, params)[0]
+        codes = binarize_patches(np.array([it.patch for it in items]).reshape(-1, params.patch_bits),
+                                 params) if items else np.zeros(0, np.uint64)
+        pfv = pfv_of_codes(codes, current, params)
+        for it, vec in zip(items, pfv):
+            bits = 0 if it.border else int.from_bytes(vec.tobytes(), "little")
+            expected.append(layout.const({"pfv": bits, "tag": {
+                "row": it.row, "col": it.col, "first": int(it.first), "last": int(it.last),
+                "border": int(it.border), "error": int(it.error)}}).as_value().value)
+            coords.append((it.row, it.col))
+    config = BenchConfig(inputs=inputs, outputs={"o": len(expected)}, idle=idle,
+                         backpressure=backpressure, seed=seed,
+                         lanes=any(nb is not None for *_, nb in loads),
+                         max_cycles=30 * cycles_per_pixel * (len(inputs) + 2 * len(expected) + 200))
+    return Case(config, {"o": expected}, {"o": lambda w: _describe_pfv(layout, w)},
+                {"o": coords})
+
+
+def _describe_pfv(layout, word):
+    value = data.Const(layout, word)
+    tag = value.tag
+    return {"row": tag.row, "col": tag.col, "first": tag.first, "last": tag.last,
+            "border": tag.border, "error": tag.error, "pfv": hex(value.pfv)}

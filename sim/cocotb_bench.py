@@ -58,7 +58,7 @@ class _CocotbIO:
 async def run_config(dut):
     with open(os.environ[CONFIG_ENV]) as f:
         config = BenchConfig.from_json(json.load(f))
-    for port in {p for p, _ in config.inputs} | set(config.idle_ports):
+    for port in {item[0] for item in config.inputs} | set(config.idle_ports):
         getattr(dut, f"{port}__valid").value = 0
         getattr(dut, f"{port}__payload").value = 0
     for port in config.outputs:

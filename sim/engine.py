@@ -6,6 +6,8 @@ stimulus on the same cycles and the cycle counts can be compared exactly.
 
 Inputs are one serial program of (port, payload) transfers, offered in order
 (an optional random idle gap before each; `valid` is held until the transfer).
+With `lanes`, each port runs its own part of the program independently, and an
+item (port, payload, not_before) is not offered before that cycle.
 Each output port takes an expected number of transfers under random
 backpressure; after the last one the engine keeps `ready` high for
 `drain_cycles` and records any further transfer as extra.
@@ -23,7 +25,7 @@ class SimulationTimeout(RuntimeError):
 
 @dataclass
 class BenchConfig:
-    inputs: list                 # [(port, payload int)], in order
+    inputs: list                 # [(port, payload int[, not_before cycle])], in order
     outputs: dict                # {port: expected transfer count}
     idle: float = 0.0            # chance of an idle cycle before each input
     backpressure: float = 0.0    # chance that an output is not ready on a cycle
@@ -34,18 +36,20 @@ class BenchConfig:
     probes: list = field(default_factory=list)       # "port.member" read after the run
     until: str = ""             # "port.member": no streams, run until this flag is 1
     constants: dict = field(default_factory=dict)    # {top-level input: value} held throughout
+    lanes: bool = False         # each input port driven on its own
 
     def to_json(self):
-        return {"inputs": [[p, int(v)] for p, v in self.inputs], "outputs": self.outputs,
+        return {"inputs": [[item[0], int(item[1]), *item[2:]] for item in self.inputs],
+                "outputs": self.outputs,
                 "idle": self.idle, "backpressure": self.backpressure, "seed": self.seed,
                 "max_cycles": self.max_cycles, "drain_cycles": self.drain_cycles,
                 "idle_ports": self.idle_ports, "probes": self.probes, "until": self.until,
-                "constants": self.constants}
+                "constants": self.constants, "lanes": self.lanes}
 
     @classmethod
     def from_json(cls, doc):
         doc = dict(doc)
-        doc["inputs"] = [(p, int(v)) for p, v in doc["inputs"]]
+        doc["inputs"] = [(item[0], int(item[1]), *item[2:]) for item in doc["inputs"]]
         return cls(**doc)
 
 
@@ -65,6 +69,29 @@ class BenchResult:
     @classmethod
     def from_json(cls, doc):
         return cls(**doc)
+
+
+class _Lane:
+    """One serial part of the input program: offers its items in order."""
+
+    def __init__(self, items, rng):
+        self.items, self.rng, self.next, self.offered = items, rng, 0, None
+
+    @property
+    def done(self):
+        return self.offered is None and self.next == len(self.items)
+
+    def offer(self, inputs, cycle, idle):
+        if self.offered is None and self.next < len(self.items):
+            n = self.items[self.next]
+            not_before = inputs[n][2] if len(inputs[n]) > 2 else 0
+            if cycle >= not_before and not (idle and self.rng.random() < idle):
+                self.offered, self.next = n, self.next + 1
+        return self.offered
+
+    def taken(self, n):
+        if self.offered == n:
+            self.offered = None
 
 
 def _probe(io, name):
@@ -88,11 +115,11 @@ def complete_config(component, config):
     idle, unlisted outputs expected to stay silent (their transfers are extra)."""
     from dataclasses import replace
     ins, outs = stream_ports(component)
-    unknown = ({p for p, _ in config.inputs} - set(ins)) | (set(config.outputs) - set(outs))
+    unknown = ({item[0] for item in config.inputs} - set(ins)) | (set(config.outputs) - set(outs))
     if unknown:
         raise ValueError(f"no such stream port(s): {sorted(unknown)}: inputs {ins}, "
                          f"outputs {outs}")
-    used = {p for p, _ in config.inputs}
+    used = {item[0] for item in config.inputs}
     return replace(config, idle_ports=[p for p in ins if p not in used],
                    outputs={**{p: 0 for p in outs}, **config.outputs})
 
@@ -116,26 +143,31 @@ async def run_bench(io, config):
         for name in config.probes:
             result.probes[name] = _probe(io, name)
         return result
-    rng_in = random.Random(config.seed)
     rng_out = {p: random.Random(f"{config.seed}/{p}") for p in config.outputs}
     result = BenchResult(outputs={p: [] for p in config.outputs},
                          output_cycles={p: [] for p in config.outputs},
                          extra={p: 0 for p in config.outputs})
-    inputs, next_input, offered = config.inputs, 0, None
-    ports_in = sorted({p for p, _ in inputs} | set(config.idle_ports))
+    inputs = config.inputs
+    ports_in = sorted({item[0] for item in inputs} | set(config.idle_ports))
+    if config.lanes:
+        lanes = [_Lane([n for n, item in enumerate(inputs) if item[0] == port],
+                       random.Random(f"{config.seed}/in/{port}")) for port in ports_in]
+    else:
+        lanes = [_Lane(list(range(len(inputs))), random.Random(config.seed))]
+    accepted = [None] * len(inputs)
     done_at = None
     waiting = {}                          # output port -> payload offered, not taken
     for cycle in range(config.max_cycles):
         await io.begin_cycle()
-        if offered is None and next_input < len(inputs):
-            if not (config.idle and rng_in.random() < config.idle):
-                offered = next_input
-                next_input += 1
+        offers = {}
+        for lane in lanes:
+            n = lane.offer(inputs, cycle, config.idle)
+            if n is not None:
+                offers[inputs[n][0]] = n
         for port in ports_in:
-            active = offered is not None and inputs[offered][0] == port
-            io.set(port, "valid", int(active))
-            if active:
-                io.set(port, "payload", inputs[offered][1])
+            io.set(port, "valid", int(port in offers))
+            if port in offers:
+                io.set(port, "payload", inputs[offers[port]][1])
         draining = done_at is not None
         ready = {p: int(draining or not (config.backpressure and
                                           rng_out[p].random() < config.backpressure))
@@ -143,9 +175,11 @@ async def run_bench(io, config):
         for port, value in ready.items():
             io.set(port, "ready", value)
         await io.settle()
-        if offered is not None and io.get(inputs[offered][0], "ready"):
-            result.input_cycles.append(cycle)
-            offered = None
+        for port, n in offers.items():
+            if io.get(port, "ready"):
+                accepted[n] = cycle
+                for lane in lanes:
+                    lane.taken(n)
         for port, expected in config.outputs.items():
             valid = io.get(port, "valid")
             payload = io.get(port, "payload") if valid else None
@@ -164,18 +198,20 @@ async def run_bench(io, config):
                     result.output_cycles[port].append(cycle)
                 else:
                     result.extra[port] += 1
-        if done_at is None and next_input == len(inputs) and offered is None and all(
+        if done_at is None and all(lane.done for lane in lanes) and all(
                 len(result.outputs[p]) == n for p, n in config.outputs.items()):
             done_at = cycle
             result.cycles = cycle + 1
         if done_at is not None and cycle - done_at >= config.drain_cycles:
             break
         await io.end_cycle()
+    result.input_cycles = accepted
     if done_at is not None:
         for name in config.probes:
             result.probes[name] = _probe(io, name)
         return result
     got = {p: len(v) for p, v in result.outputs.items()}
     raise SimulationTimeout(
-        f"no completion in {config.max_cycles} cycles: {len(result.input_cycles)} of "
+        f"no completion in {config.max_cycles} cycles: "
+        f"{sum(c is not None for c in accepted)} of "
         f"{len(inputs)} inputs accepted, outputs {got} of {config.outputs}")

@@ -1,0 +1,105 @@
+"""Feature extraction: a framed pixel stream in, one PFV per pixel out.
+
+TakePatch -> PatchBinarizer -> HammingDistance -> SigmaThreshold, the tag of
+each pixel (row, col, first, last, border, error) carried alongside. Border
+pixels get PFV = 0 (docs/spec.md section 1); a malformed frame ends in an
+item with `error` (model.video). One pixel per clock with fold = K; with
+fold < K one pixel every ceil(K / fold) clocks.
+
+The dictionary is double-buffered. Writes (`load`) go to the shadow bank at
+any time; a write with `commit` makes the shadow bank active at the next
+frame boundary (once the current frame's last pixel has left the distance
+stage), and no new frame starts while a commit waits. Writes after a commit
+wait until it is applied. Every frame is computed with the one dictionary
+committed before its first pixel was taken.
+"""
+
+from amaranth.hdl import Module, Signal
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .distance import PatchDistance, field_load_layout
+from .layouts import pixel_tag_layout, video_layout, video_status_layout
+from .take_patch import TakePatch
+from .threshold import SigmaThreshold, pfv_layout
+
+__all__ = ["FeatureExtractor"]
+
+
+class FeatureExtractor(wiring.Component):
+    """The feature extraction block of the paper (supplementary FPGA Design 1).
+
+    Members
+    -------
+    i : In(stream.Signature(video_layout(params)))
+        Pixels with sof / eol / eof.
+    o : Out(stream.Signature(pfv_layout(params, pixel_tag_layout(params))))
+        One PFV per pixel, in raster order, with its tag.
+    load : In(stream.Signature(field_load_layout(params)))
+        Dictionary writes (index, field, commit) to the shadow bank.
+    status : Out(video_status_layout(params))
+        Frames taken, malformed frames, the last error, frame in progress.
+    """
+
+    def __init__(self, params, *, dictionary=None, fold=None):
+        self.params = params
+        tag = pixel_tag_layout(params)
+        self._take = TakePatch(params)
+        self._distance = PatchDistance(params, dictionary=dictionary, fold=fold, tag=tag,
+                                       double_buffered=True)
+        self._threshold = SigmaThreshold(params, tag=tag)
+        self.cycles_per_pixel = self._distance.cycles_per_patch
+        self.latency = self._take.latency + self._distance.latency + self._threshold.latency
+        super().__init__({
+            "i": In(stream.Signature(video_layout(params))),
+            "o": Out(stream.Signature(pfv_layout(params, tag))),
+            "load": In(stream.Signature(field_load_layout(params))),
+            "status": Out(video_status_layout(params)),
+        })
+
+    def expected_cycles(self, width, height):
+        """Cycles for one well-formed frame with pixels offered every cycle and
+        an always-ready output: the first D = L*X + L pixels (no item yet) one
+        per cycle, then the frame's X*H items one per C cycles (C = cycles per
+        pixel, the fold), then the pipeline latency less the C-1 cycles of the
+        last item already counted."""
+        p = self.params
+        lag = p.patch_size - 1 - p.patch_anchor
+        c = self.cycles_per_pixel
+        return lag * width + lag + width * height * c + self.latency - (c - 1)
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.take = take = self._take
+        m.submodules.distance = distance = self._distance
+        m.submodules.threshold = threshold = self._threshold
+        wiring.connect(m, take.o, distance.i)
+        wiring.connect(m, distance.o, threshold.i)
+
+        pending = Signal()                   # a commit waits for the frame boundary
+        boundary = ~take.status.in_frame & ~distance.busy
+        hold_video = pending & ~take.status.in_frame
+        m.d.comb += [
+            take.i.payload.eq(self.i.payload),
+            take.i.valid.eq(self.i.valid & ~hold_video),
+            self.i.ready.eq(take.i.ready & ~hold_video),
+            distance.load.payload.eq(self.load.payload),
+            distance.load.valid.eq(self.load.valid & ~pending),
+            self.load.ready.eq(~pending),
+            distance.swap.eq(pending & boundary),
+            self.status.eq(take.status),
+        ]
+        with m.If(self.load.valid & self.load.ready & self.load.payload.commit):
+            m.d.sync += pending.eq(1)
+        with m.Elif(pending & boundary):
+            m.d.sync += pending.eq(0)
+
+        tag = threshold.o.payload.tag
+        m.d.comb += [
+            self.o.valid.eq(threshold.o.valid),
+            threshold.o.ready.eq(self.o.ready),
+            self.o.payload.tag.eq(tag),
+            self.o.payload.pfv.eq(threshold.o.payload.pfv &
+                                  ~tag.border.replicate(self.params.num_fields)),
+        ]
+        return m
