@@ -32,11 +32,16 @@ def load_image(name_or_path):
 
 
 def crop(image, size):
-    """The centre `size` = (width, height) of an image."""
+    """The centre `size` = (width, height) of an image; an image smaller than
+    that is first resampled (aspect kept) to cover it."""
+    import numpy as np
     w, h = size
     if w > image.shape[1] or h > image.shape[0]:
-        raise SystemExit(f"brfcore: size {w}x{h} is larger than the image "
-                         f"{image.shape[1]}x{image.shape[0]}")
+        from skimage.transform import resize
+        scale = max(w / image.shape[1], h / image.shape[0])
+        shape = (int(np.ceil(image.shape[0] * scale)), int(np.ceil(image.shape[1] * scale)))
+        image = np.clip(np.round(resize(image, shape, anti_aliasing=True,
+                                        preserve_range=True)), 0, 255).astype(np.uint8)
     top, left = (image.shape[0] - h) // 2, (image.shape[1] - w) // 2
     return image[top:top + h, left:left + w]
 
@@ -96,6 +101,48 @@ def cmd_sim_distance(args):
     return 1 if mismatches or result.violations else 0
 
 
+def cmd_sim_extract(args):
+    from .hdl.extractor import FeatureExtractor
+    from .sim.cases import compare, extractor_case, run_case
+    params = CoreParams()
+    dictionary = _dictionary(args.dictionary, params)
+    frame = crop(load_image(args.image), args.size)
+    dut = FeatureExtractor(params, dictionary=dictionary, fold=args.fold)
+    case = extractor_case(params, dictionary, [frame], idle=args.idle,
+                          backpressure=args.backpressure, seed=args.seed,
+                          cycles_per_pixel=dut.cycles_per_pixel)
+    result = run_case(case, dut, args.simulator, waves=args.waves)
+    mismatches, first = compare(case, result)
+    doc = {"simulator": args.simulator, "size": f"{frame.shape[1]}x{frame.shape[0]}",
+           "fold": args.fold or params.num_fields,
+           "pixels": frame.size, "mismatches": mismatches, "cycles": result.cycles,
+           "cycles_per_pixel": round(result.cycles / frame.size, 5),
+           **pipeline_latency(params, frame.shape, result),
+           "latency_model": dut.latency, "expected_cycles": dut.expected_cycles(
+               frame.shape[1], frame.shape[0]) if not (args.idle or args.backpressure) else None,
+           "idle": args.idle, "backpressure": args.backpressure,
+           "protocol_violations": len(result.violations)}
+    if first:
+        doc["first_mismatch"] = {"row_col": first[0].coord, "expected": first[0].expected,
+                                 "got": first[0].got}
+    _emit(doc, args.json)
+    return 1 if mismatches or result.violations else 0
+
+
+def pipeline_latency(params, shape, result):
+    """Cycles from the pixel that completes a patch to its PFV, over the
+    frame's inner pixels: {"latency_cycles": max, "latency_min": min}."""
+    h, w = shape
+    a, size = params.patch_anchor, params.patch_size
+    lat = []
+    out = result.output_cycles["o"]
+    for r in range(a, h - size + 1 + a):
+        for c in range(a, w - size + 1 + a):
+            completing = (r - a + size - 1) * w + (c - a + size - 1)
+            lat.append(out[r * w + c] - result.input_cycles[completing])
+    return {"latency_cycles": max(lat), "latency_min": min(lat)}
+
+
 def cmd_verilog(args):
     from .hdl.distance import PatchDistance
     from .sim.cocotb_run import emit_verilog
@@ -111,6 +158,11 @@ def cmd_bench(args):
     from . import bench
     doc = {"model": bench.bench_model, "exactness": bench.bench_exactness}[args.what](args)
     _emit(doc, args.json)
+
+
+def cmd_resources(args):
+    from .resources import resources_extract
+    _emit(resources_extract(), args.json)
 
 
 def cmd_demo(args):
@@ -137,10 +189,13 @@ def parser():
     p.set_defaults(run=cmd_extract)
 
     p = sub.add_parser("sim", help="run a hardware block in simulation against the model")
-    p.add_argument("block", choices=["distance"])
+    p.add_argument("block", choices=["distance", "extract"])
+    p.add_argument("--fold", type=int, default=None,
+                   help="extract: distance units (1..K, default K: a pixel per clock)")
     p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
     p.add_argument("--image", default="camera")
-    p.add_argument("--size", type=_size, default=(32, 16), help="WIDTHxHEIGHT crop")
+    p.add_argument("--size", type=_size, default=(32, 16),
+                   help="WIDTHxHEIGHT centre crop (resampled up if the image is smaller)")
     p.add_argument("--idle", type=float, default=0.0)
     p.add_argument("--backpressure", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
@@ -148,7 +203,8 @@ def parser():
     p.add_argument("--waves", metavar="PATH",
                    help="write the trace there (VCD; FST from Icarus)")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(run=cmd_sim_distance)
+    p.set_defaults(run=lambda a: (cmd_sim_extract if a.block == "extract" else
+                                  cmd_sim_distance)(a))
 
     p = sub.add_parser("verilog", help="emit a block's Verilog")
     p.add_argument("block", choices=["distance"])
@@ -162,6 +218,11 @@ def parser():
     p.add_argument("--repeat", type=int, default=15)
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_bench)
+
+    p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
+    p.add_argument("what", choices=["extract"])
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_resources)
 
     p = sub.add_parser("demo", help="the end-to-end demo; writes a report")
     p.add_argument("--out", default="build/demo")

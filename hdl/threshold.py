@@ -11,7 +11,7 @@ radicand, the square root (ceil(radicand_bits / 2) stages; none when m = 0),
 the threshold and compare: latency 3 + that, one vector per cycle.
 """
 
-from amaranth.hdl import Cat, Const, Module, Signal, signed, unsigned
+from amaranth.hdl import Array, Cat, Const, Module, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -76,12 +76,14 @@ class SigmaThreshold(wiring.Component):
         adv1 = ~v1 | adv2
 
         dv_in = self.i.payload.dv
+        # DV_k^2 from a (T+1)-entry table: a few LUTs instead of a multiplier each
+        square_of = Array(Const(d * d, (t * t).bit_length()) for d in range(t + 1))
         m.d.comb += self.i.ready.eq(adv1)
         with m.If(adv1):
             m.d.sync += [
                 v1.eq(self.i.valid), c1.dv.eq(dv_in), c1.tag.eq(self.i.payload.tag),
                 c1.total.eq(tree_sum([dv_in[j] for j in range(k)])),
-                squares.eq(tree_sum([dv_in[j] * dv_in[j] for j in range(k)])),
+                squares.eq(tree_sum([square_of[dv_in[j]] for j in range(k)])),
             ]
         with m.If(adv2):
             variance = k * squares - c1.total * c1.total

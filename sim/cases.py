@@ -159,10 +159,9 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
     layout = pfv_layout(params, pixel_tag_layout(params))
     video = video_layout(params)
     load_layout = field_load_layout(params)
-    streams = [frame_events(f) if hasattr(f, "shape") else list(f) for f in frames_or_events]
     active = {0: dictionary}
     inputs, expected, coords = [], [], []
-    for n, events in enumerate(streams):
+    for n, events in enumerate(frames_or_events):
         for at, new, not_before in loads:
             if at == n:
                 last = new.num_fields - 1
@@ -172,6 +171,12 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
                            for k, fv in enumerate(new.fields)]
                 active[n + (not_before is not None)] = new
         current = active[max(k for k in active if k <= n)]
+        if hasattr(events, "shape"):                 # a well-formed frame: the fast path
+            words_in, words_out, where = _frame_words(params, events, current, video, layout)
+            inputs += [("i", w) for w in words_in]
+            expected += words_out
+            coords += where
+            continue
         inputs += [("i", video.const({"pixel": px, "sof": int(a), "eol": int(b),
                                       "eof": int(c)}).as_value().value)
                    for px, a, b, c in events]
@@ -191,6 +196,32 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
                          max_cycles=30 * cycles_per_pixel * (len(inputs) + 2 * len(expected) + 200))
     return Case(config, {"o": expected}, {"o": lambda w: _describe_pfv(layout, w)},
                 {"o": coords})
+
+
+def _frame_words(params, frame, dictionary, video, layout):
+    """Input and expected output words of a well-formed frame, from the PFV
+    volume of model.extract (a second path besides model.video)."""
+    from ..model.extract import extract_pfv
+    frame = np.asarray(frame)
+    h, w = frame.shape
+    rows, cols = np.divmod(np.arange(h * w), w)
+    vin = {name: video[name].offset for name in ("pixel", "sof", "eol", "eof")}
+    flat = frame.reshape(-1).astype(np.int64)
+    words_in = (flat << vin["pixel"]) | ((rows == 0) & (cols == 0)).astype(np.int64) << vin["sof"] \
+        | (cols == w - 1).astype(np.int64) << vin["eol"] \
+        | ((rows == h - 1) & (cols == w - 1)).astype(np.int64) << vin["eof"]
+    volume = extract_pfv(frame, dictionary, params).reshape(h * w, -1)
+    a, size = params.patch_anchor, params.patch_size
+    border = (rows < a) | (cols < a) | (rows > h - size + a) | (cols > w - size + a)
+    tag, tag_at = layout["tag"].shape, layout["tag"].offset
+    tag_words = (rows << tag["row"].offset) | (cols << tag["col"].offset) \
+        | ((rows == 0) & (cols == 0)).astype(np.int64) << tag["first"].offset \
+        | ((rows == h - 1) & (cols == w - 1)).astype(np.int64) << tag["last"].offset \
+        | border.astype(np.int64) << tag["border"].offset
+    pfv_at = layout["pfv"].offset
+    words_out = [(int.from_bytes(v.tobytes(), "little") << pfv_at) | (int(t) << tag_at)
+                 for v, t in zip(volume, tag_words)]
+    return [int(x) for x in words_in], words_out, list(zip(rows.tolist(), cols.tolist()))
 
 
 def _describe_pfv(layout, word):

@@ -91,3 +91,22 @@ def test_parameter_sweep(w, k, m, f, fold, camera):
                           cycles_per_pixel=-(-k // fold))
     assert_matches(case, run_case(case, FeatureExtractor(p, dictionary=d, fold=fold),
                                   "amaranth"))
+
+
+@pytest.mark.full
+def test_full_frames_on_verilator(dictionary, params):
+    """A real 640 x 512 frame at one pixel per clock, then a dictionary reload
+    and a second frame of another size, all bit-exact."""
+    from brfcore.model.images import benchmark_frame
+    big, small = benchmark_frame(512, 640), benchmark_frame(120, 200)
+    dut = FeatureExtractor(params, dictionary=dictionary)
+    case = extractor_case(params, dictionary, [big])
+    result = run_case(case, dut, "verilator")
+    assert_matches(case, result)
+    assert result.cycles == dut.expected_cycles(640, 512)
+    assert result.cycles / big.size <= 1.01
+    other = random_dictionary(params, 8)
+    case = extractor_case(params, dictionary, [small, small], loads=[(1, other, None)],
+                          idle=0.1, backpressure=0.1, seed=9)
+    assert_matches(case, run_case(case, FeatureExtractor(params, dictionary=dictionary),
+                                  "verilator"))
