@@ -13,6 +13,7 @@ help:
 	@echo "make test-full  also the long full-frame runs"
 	@echo "make bench      benchmarks, JSON in build/bench"
 	@echo "make verilog    Verilog of the blocks in build/verilog"
+	@echo "make clean      remove build/"
 
 $(READY): pyproject.toml scripts/bootstrap.sh
 	sh scripts/bootstrap.sh $(VENV)
@@ -30,11 +31,14 @@ bench: $(READY)
 	mkdir -p build/bench
 	$(RUN)/brfcore bench model --json > build/bench/model.json
 	$(RUN)/brfcore bench exactness --json > build/bench/exactness.json
-	cat build/bench/model.json build/bench/exactness.json
+	$(RUN)/brfcore sim extract --simulator verilator --size 640x512 --json > build/bench/extract_verilator.json
+	$(RUN)/brfcore resources extract --json > build/bench/resources_extract.json
+	cat build/bench/*.json
 
 verilog: $(READY)
 	mkdir -p build/verilog
 	$(RUN)/brfcore verilog distance -o build/verilog/brfcore_distance.v
+	$(RUN)/brfcore verilog extract -o build/verilog/brfcore_extract.v
 
 clean:
 	rm -rf build

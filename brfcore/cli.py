@@ -145,13 +145,17 @@ def pipeline_latency(params, shape, result):
 
 def cmd_verilog(args):
     from .hdl.distance import PatchDistance
+    from .hdl.extractor import FeatureExtractor
     from .sim.cocotb_run import emit_verilog
     params = CoreParams()
-    text = emit_verilog(PatchDistance(params, dictionary=_dictionary(args.dictionary, params)),
-                        name=args.name)
+    block = {"distance": PatchDistance, "extract": FeatureExtractor}[args.block]
+    kwargs = {"fold": args.fold} if args.block == "extract" else {}
+    name = args.name or f"brfcore_{args.block}"
+    text = emit_verilog(block(params, dictionary=_dictionary(args.dictionary, params), **kwargs),
+                        name=name)
     with open(args.output, "w") as f:
         f.write(text)
-    print(f"wrote {args.output}: module {args.name}")
+    print(f"wrote {args.output}: module {name}")
 
 
 def cmd_bench(args):
@@ -207,9 +211,10 @@ def parser():
                                   cmd_sim_distance)(a))
 
     p = sub.add_parser("verilog", help="emit a block's Verilog")
-    p.add_argument("block", choices=["distance"])
+    p.add_argument("block", choices=["distance", "extract"])
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--name", default="brfcore_distance")
+    p.add_argument("--name", help="module name (default brfcore_BLOCK)")
+    p.add_argument("--fold", type=int, default=None, help="extract: distance units")
     p.add_argument("--dictionary")
     p.set_defaults(run=cmd_verilog)
 

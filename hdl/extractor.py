@@ -19,7 +19,7 @@ from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .distance import PatchDistance, field_load_layout
-from .layouts import pixel_tag_layout, video_layout, video_status_layout
+from .layouts import pixel_tag_layout, video_layout, video_status_signature
 from .take_patch import TakePatch
 from .threshold import SigmaThreshold, pfv_layout
 
@@ -37,7 +37,7 @@ class FeatureExtractor(wiring.Component):
         One PFV per pixel, in raster order, with its tag.
     load : In(stream.Signature(field_load_layout(params)))
         Dictionary writes (index, field, commit) to the shadow bank.
-    status : Out(video_status_layout(params))
+    status : Out(video_status_signature(params))
         Frames taken, malformed frames, the last error, frame in progress.
     """
 
@@ -54,7 +54,7 @@ class FeatureExtractor(wiring.Component):
             "i": In(stream.Signature(video_layout(params))),
             "o": Out(stream.Signature(pfv_layout(params, tag))),
             "load": In(stream.Signature(field_load_layout(params))),
-            "status": Out(video_status_layout(params)),
+            "status": Out(video_status_signature(params)),
         })
 
     def expected_cycles(self, width, height):
@@ -87,8 +87,8 @@ class FeatureExtractor(wiring.Component):
             distance.load.valid.eq(self.load.valid & ~pending),
             self.load.ready.eq(~pending),
             distance.swap.eq(pending & boundary),
-            self.status.eq(take.status),
         ]
+        wiring.connect(m, take.status, wiring.flipped(self.status))
         with m.If(self.load.valid & self.load.ready & self.load.payload.commit):
             m.d.sync += pending.eq(1)
         with m.Elif(pending & boundary):

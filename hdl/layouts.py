@@ -1,9 +1,10 @@
 """Payload layouts shared by the extraction blocks, all derived from CoreParams."""
 
 from amaranth.hdl import unsigned
-from amaranth.lib import data
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import Out
 
-__all__ = ["patch_layout", "video_layout", "pixel_tag_layout", "video_status_layout"]
+__all__ = ["patch_layout", "video_layout", "pixel_tag_layout", "video_status_signature"]
 
 
 def patch_layout(params):
@@ -33,10 +34,11 @@ def pixel_tag_layout(params):
     })
 
 
-def video_status_layout(params):
-    return data.StructLayout({
-        "frames": unsigned(16),        # well-formed frames finished (wraps)
-        "errors": unsigned(16),        # malformed frames and stray pixel runs (wraps)
-        "last_error": unsigned(3),     # model.video.VideoError of the latest
-        "in_frame": unsigned(1),       # a frame is being taken or flushed
+def video_status_signature(params):
+    """Counters and flags of the video input (separate ports in Verilog)."""
+    return wiring.Signature({
+        "frames": Out(16),             # well-formed frames finished (wraps)
+        "errors": Out(16),             # malformed frames and stray pixel runs (wraps)
+        "last_error": Out(3),          # model.video.VideoError of the latest
+        "in_frame": Out(1),            # a frame is being taken or flushed
     })

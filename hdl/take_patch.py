@@ -22,7 +22,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..model.video import VideoError
-from .layouts import patch_layout, pixel_tag_layout, video_layout, video_status_layout
+from .layouts import patch_layout, pixel_tag_layout, video_layout, video_status_signature
 
 __all__ = ["TakePatch", "patch_item_layout"]
 
@@ -48,7 +48,7 @@ class TakePatch(wiring.Component):
         Pixels with sof / eol / eof markers.
     o : Out(stream.Signature(patch_item_layout(params)))
         One item per output pixel: its patch and its tag.
-    status : Out(video_status_layout(params))
+    status : Out(video_status_signature(params))
         Frame and error counters, the last error code, and whether a frame is
         in progress.
     """
@@ -60,7 +60,7 @@ class TakePatch(wiring.Component):
         super().__init__({
             "i": In(stream.Signature(video_layout(params))),
             "o": Out(stream.Signature(patch_item_layout(params))),
-            "status": Out(video_status_layout(params)),
+            "status": Out(video_status_signature(params)),
         })
 
     @staticmethod

@@ -88,3 +88,15 @@ def test_everything_malformed_at_once():
         events += stream + frame_events(_frame(rng, 5, 6))
     case, _ = _run(SMALL, events, idle=0.1, backpressure=0.5, seed=8)
     assert case.probes["status.errors"] == 9
+
+
+def test_malformed_frames_on_icarus():
+    """The same counters through the emitted Verilog's status ports."""
+    rng = np.random.default_rng(4)
+    events = []
+    for stream in list(_malformed(rng).values())[:4]:
+        events += stream + frame_events(_frame(rng, 5, 6))
+    case = take_patch_case(SMALL, events, idle=0.1, backpressure=0.3, seed=8)
+    result = run_case(case, TakePatch(SMALL), "icarus")
+    assert_matches(case, result)
+    assert result.probes["status.errors"] == 4
