@@ -15,7 +15,7 @@ from .bits import pack_rows, unpack_rows
 from .engine import BenchConfig
 
 __all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
-           "extractor_case", "run_case", "compare"]
+           "extractor_case", "pool_case", "run_case", "compare"]
 
 
 @dataclass
@@ -229,3 +229,58 @@ def _describe_pfv(layout, word):
     tag = value.tag
     return {"row": tag.row, "col": tag.col, "first": tag.first, "last": tag.last,
             "border": tag.border, "error": tag.error, "pfv": hex(value.pfv)}
+
+
+def pool_case(params, volume, rects, *, tag_bits=8, idle=0.0, backpressure=0.0, seed=0,
+              via_stream=False):
+    """Requests over one frame's PFV volume through FramePooler.
+
+    The memory starts with the volume (or, `via_stream`, receives it first as
+    the extractor's item stream). Results: pool_features for good rectangles,
+    FV = 0 and the code of check_requests for the others.
+    """
+    from amaranth.hdl import unsigned
+    from ..hdl.layouts import pixel_tag_layout
+    from ..hdl.requests import request_layout
+    from ..hdl.summation import result_layout
+    from ..hdl.threshold import pfv_layout
+    from ..model.pool import check_requests, pool_features
+    h, w = volume.shape[:2]
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    # the request ports hold row_bits / col_bits: corners beyond wrap, as the hardware sees them
+    rects = rects & np.array([(1 << params.row_bits) - 1, (1 << params.col_bits) - 1] * 2)
+    errors = check_requests(rects, (h, w), params)
+    fvs = np.zeros((len(rects), params.feature_len), np.int64)
+    good = errors == 0
+    if good.any():
+        fvs[good] = pool_features(volume, rects[good], params)
+    words = [int.from_bytes(v.tobytes(), "little") for v in volume.reshape(h * w, -1)]
+    memory = [0] * (params.max_width * params.max_height)
+    for n, word in enumerate(words):
+        memory[(n // w) * params.max_width + n % w] = word
+    req, res = request_layout(params, unsigned(tag_bits)), result_layout(params, unsigned(tag_bits))
+    limit = (1 << tag_bits) - 1
+    inputs = []
+    if via_stream:
+        item = pfv_layout(params, pixel_tag_layout(params))
+        inputs = [("pfv", item.const({"pfv": word, "tag": {
+            "row": n // w, "col": n % w, "first": int(n == 0), "last": int(n == h * w - 1)}})
+            .as_value().value) for n, word in enumerate(words)]
+    inputs += [("i", req.const({"r0": int(r0), "c0": int(c0), "r1": int(r1), "c1": int(c1),
+                                "tag": n & limit}).as_value().value)
+               for n, (r0, c0, r1, c1) in enumerate(rects)]
+    fv_words = pack_rows(fvs, params.fv_bits) if len(rects) else []
+    err_at, tag_at = res["error"].offset, res["tag"].offset
+    expected = [fv | (int(e) << err_at) | ((n & limit) << tag_at)
+                for n, (fv, e) in enumerate(zip(fv_words, errors))]
+    budget = sum(2 + 4 * 32 * 17 for _ in rects) + len(inputs)
+    config = BenchConfig(inputs=inputs, outputs={"o": len(rects)}, idle=idle,
+                         backpressure=backpressure, seed=seed, max_cycles=4 * budget + 1000)
+    decode = lambda word: {"error": (word >> err_at) & 3, "tag": word >> tag_at,
+                           "fv": unpack_rows([word & ((1 << err_at) - 1)], params.fv_bits,
+                                             params.feature_len)[0].tolist()}
+    case = Case(config, {"o": expected}, {"o": decode},
+                {"o": [tuple(r) for r in rects.tolist()]})
+    case.memory = None if via_stream else memory
+    case.frame_size = None if via_stream else (w, h)
+    return case

@@ -1,0 +1,78 @@
+"""Feature pooling over a frame held in internal memory.
+
+PFVs come in as the FeatureExtractor makes them (pixel tag with row and col)
+and are written at row * max_width + col; the item marked `last` (without
+`error`) sets the frame size the requests are checked against. Requests
+(two inclusive corners and a tag) go through RequestChecker and
+QuadrantSummer, and each gets one result: its FV, or FV = 0 with its error
+code. Requests read the memory as it is: issue them once the frame they are
+about has been written (its `last` item taken).
+
+This holds a whole frame of K-bit words (max_width * max_height of them): for
+the paper's 640 x 512 frames, the external memory and an R-line band take
+its place.
+"""
+
+from amaranth.hdl import Module, Signal, unsigned
+from amaranth.lib import stream, wiring
+from amaranth.lib.memory import Memory
+from amaranth.lib.wiring import In, Out
+
+from .layouts import pixel_tag_layout
+from .requests import RequestChecker, request_layout
+from .summation import QuadrantSummer, result_layout
+from .threshold import pfv_layout
+
+__all__ = ["FramePooler"]
+
+
+class FramePooler(wiring.Component):
+    """PFVs and requests in, feature vectors out.
+
+    Members
+    -------
+    pfv : In(stream.Signature(pfv_layout(params, pixel_tag_layout(params))))
+        The PFV stream of a frame (FeatureExtractor.o); always ready.
+    i : In(stream.Signature(request_layout(params, tag)))
+        Requests.
+    o : Out(stream.Signature(result_layout(params, tag)))
+        Results, in request order.
+    width, height : Out
+        The size of the last frame written completely.
+    """
+
+    def __init__(self, params, *, tag=unsigned(0), init=None, size=(0, 0)):
+        self.params = params
+        self._tag, self._init, self._size = tag, init, size
+        self._summer = QuadrantSummer(params, tag=tag)
+        super().__init__({
+            "pfv": In(stream.Signature(pfv_layout(params, pixel_tag_layout(params)))),
+            "i": In(stream.Signature(request_layout(params, tag))),
+            "o": Out(stream.Signature(result_layout(params, tag))),
+            "width": Out(range(params.max_width + 1), init=size[0]),
+            "height": Out(range(params.max_height + 1), init=size[1]),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        p = self.params
+        m.submodules.memory = memory = Memory(
+            shape=unsigned(p.num_fields), depth=p.max_width * p.max_height,
+            init=self._init or [])
+        m.submodules.check = check = RequestChecker(p, tag=self._tag)
+        m.submodules.summer = summer = self._summer
+        wiring.connect(m, wiring.flipped(self.i), check.i)
+        wiring.connect(m, check.o, summer.i)
+        wiring.connect(m, summer.o, wiring.flipped(self.o))
+        m.d.comb += [check.width.eq(self.width), check.height.eq(self.height)]
+        for port in (summer.rd0, summer.rd1):
+            rd = memory.read_port()
+            m.d.comb += [rd.addr.eq(port.addr), rd.en.eq(port.en), port.data.eq(rd.data)]
+
+        wr = memory.write_port()
+        item, tag = self.pfv.payload, self.pfv.payload.tag
+        m.d.comb += [self.pfv.ready.eq(1), wr.addr.eq(tag.row * p.max_width + tag.col),
+                     wr.data.eq(item.pfv), wr.en.eq(self.pfv.valid & ~tag.error)]
+        with m.If(self.pfv.valid & tag.last & ~tag.error):
+            m.d.sync += [self.width.eq(tag.col + 1), self.height.eq(tag.row + 1)]
+        return m

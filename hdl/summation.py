@@ -1,0 +1,155 @@
+"""Feature summation: the 4K-element FV of a checked request (docs/spec.md §5).
+
+For each quadrant in turn, the PFVs of its pixels are read from a PFV memory,
+two pixels per cycle through two read ports (as the paper's dual-ported
+internal RAM), and counted into K accumulators saturating at 2^fv_bits - 1;
+the quadrant's counts then move into its quarter of the result. Pixel (r, c)
+is at address r * stride + c (stride = max_width). A request with an error
+code is answered at once with that code and FV = 0.
+
+Cycles per request, from its acceptance to its result being valid:
+    2 + sum over the 4 quadrants of (rows * ceil(cols / 2) + 1)
+(an empty quadrant counts 1; a request with an error: 1 in all), and the next
+request is taken on the cycle its predecessor's result is. Legal: everything
+CoreParams allows.
+"""
+
+from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .requests import checked_layout
+
+__all__ = ["QuadrantSummer", "result_layout", "pfv_read_signature", "summer_cycles"]
+
+
+def result_layout(params, tag=unsigned(0)):
+    return data.StructLayout({
+        "fv": data.ArrayLayout(unsigned(params.fv_bits), params.feature_len),
+        "error": unsigned(2),
+        "tag": tag,
+    })
+
+
+def pfv_read_signature(params):
+    """A synchronous read port of the PFV memory: data one cycle after addr/en."""
+    return wiring.Signature({
+        "addr": Out(range(params.max_width * params.max_height)),
+        "en": Out(1),
+        "data": In(params.num_fields),
+    })
+
+
+def summer_cycles(quadrant_sizes):
+    """The cycle model: cycles from accepting a request to its result, for
+    [(rows, cols)] of its four quadrants (None for a request with an error)."""
+    if quadrant_sizes is None:
+        return 1
+    return 2 + sum(rows * -(-cols // 2) + 1 if rows and cols else 1
+                   for rows, cols in quadrant_sizes)
+
+
+class QuadrantSummer(wiring.Component):
+    """Checked requests in, feature vectors out.
+
+    Members
+    -------
+    i : In(stream.Signature(checked_layout(params, tag)))
+    o : Out(stream.Signature(result_layout(params, tag)))
+    rd0, rd1 : Out(pfv_read_signature(params))
+        Two read ports of the PFV memory.
+    """
+
+    def __init__(self, params, *, tag=unsigned(0)):
+        self.params = params
+        super().__init__({
+            "i": In(stream.Signature(checked_layout(params, tag))),
+            "o": Out(stream.Signature(result_layout(params, tag))),
+            "rd0": Out(pfv_read_signature(params)),
+            "rd1": Out(pfv_read_signature(params)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        p = self.params
+        k, stride, top = p.num_fields, p.max_width, p.fv_max
+        req = Signal.like(self.i.payload)
+        quad = req.quadrants
+        q = Signal(range(5))               # quadrant being read; 4 = all done
+        r = Signal(p.row_bits + 1)
+        c = Signal(p.col_bits + 1)
+        base = Signal(range(stride * (p.max_height + 1)))
+        running = Signal()
+        acc = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
+        # what the reads of the last cycle bring: one or two pixels, a quadrant end
+        got0, got1, finish, finish_q = Signal(), Signal(), Signal(), Signal(2)
+
+        ra, rb, ca, cb = (Signal(p.row_bits + 1), Signal(p.row_bits + 1),
+                          Signal(p.col_bits + 1), Signal(p.col_bits + 1))
+        with m.Switch(q):
+            for n in range(4):
+                with m.Case(n):
+                    m.d.comb += [ra.eq(quad[n].ra), rb.eq(quad[n].rb),
+                                 ca.eq(quad[n].ca), cb.eq(quad[n].cb)]
+        empty = (ra >= rb) | (ca >= cb)
+
+        o_free = ~self.o.valid | self.o.ready
+        m.d.comb += self.i.ready.eq(~running & ~finish & o_free)
+        with m.If(self.i.valid & self.i.ready):
+            m.d.sync += req.eq(self.i.payload)
+            with m.If(self.i.payload.error != 0):
+                m.d.sync += [self.o.valid.eq(1), self.o.payload.fv.eq(0),
+                             self.o.payload.error.eq(self.i.payload.error),
+                             self.o.payload.tag.eq(self.i.payload.tag)]
+            with m.Else():
+                first = self.i.payload.quadrants[0]
+                m.d.sync += [running.eq(1), q.eq(0), r.eq(first.ra), c.eq(first.ca),
+                             base.eq(first.ra * stride), self.o.valid.eq(0)]
+        with m.Elif(self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+
+        # issue the reads of this cycle
+        m.d.sync += [got0.eq(0), got1.eq(0), finish.eq(0)]
+        with m.If(running):
+            with m.If(empty | (r >= rb)):
+                m.d.sync += [finish.eq(1), finish_q.eq(q)]
+                nxt = q + 1
+                with m.If(q == 3):
+                    m.d.sync += running.eq(0)
+                with m.Else():
+                    with m.Switch(q):
+                        for n in range(3):
+                            with m.Case(n):
+                                m.d.sync += [r.eq(quad[n + 1].ra), c.eq(quad[n + 1].ca),
+                                             base.eq(quad[n + 1].ra * stride)]
+                m.d.sync += q.eq(nxt)
+            with m.Else():
+                m.d.comb += [self.rd0.addr.eq(base + c), self.rd0.en.eq(1),
+                             self.rd1.addr.eq(base + c + 1), self.rd1.en.eq(c + 1 < cb)]
+                m.d.sync += [got0.eq(1), got1.eq(c + 1 < cb)]
+                with m.If(c + 2 >= cb):
+                    m.d.sync += [c.eq(ca), r.eq(r + 1), base.eq(base + stride)]
+                with m.Else():
+                    m.d.sync += c.eq(c + 2)
+
+        # count what arrived; at a quadrant's end move the counts into the result
+        bits0 = self.rd0.data & got0.replicate(k)
+        bits1 = self.rd1.data & got1.replicate(k)
+        counted = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
+        for j in range(k):
+            total = acc[j] + bits0[j] + bits1[j]
+            m.d.comb += counted[j].eq(Mux(total > top, top, total))
+        fv_bits = len(counted.as_value())
+        fv = self.o.payload.fv.as_value()
+        with m.If(finish):
+            m.d.sync += acc.eq(0)
+            with m.Switch(finish_q):
+                for n in range(4):
+                    with m.Case(n):
+                        m.d.sync += fv[n * fv_bits:(n + 1) * fv_bits].eq(counted)
+            with m.If(finish_q == 3):
+                m.d.sync += [self.o.valid.eq(1), self.o.payload.error.eq(0),
+                             self.o.payload.tag.eq(req.tag)]
+        with m.Else():
+            m.d.sync += acc.eq(counted)
+        return m

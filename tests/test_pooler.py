@@ -1,0 +1,88 @@
+"""Requests over a frame's PFVs: quadrant sums in hardware against the model."""
+
+import numpy as np
+import pytest
+from amaranth.hdl import unsigned
+
+from brfcore import CoreParams
+from brfcore.hdl.pooler import FramePooler
+from brfcore.hdl.summation import summer_cycles
+from brfcore.model import extract_pfv
+from brfcore.model.pool import check_requests, quadrants
+from brfcore.sim.cases import pool_case, run_case
+
+from conftest import assert_matches, learned_dictionary
+
+SMALL = CoreParams(max_width=48, max_height=40, num_fields=8, max_quadrant=16)
+
+
+@pytest.fixture(scope="module")
+def volume(camera):
+    return extract_pfv(camera[200:240, 150:198], learned_dictionary(SMALL), SMALL)
+
+
+def _rects(rng, n, shape=(40, 48), side=33):
+    r0, c0 = rng.integers(0, shape[0], n), rng.integers(0, shape[1], n)
+    r1 = np.minimum(shape[0] - 1, r0 + rng.integers(0, side, n))
+    c1 = np.minimum(shape[1] - 1, c0 + rng.integers(0, side, n))
+    return np.stack([r0, c0, r1, c1], 1)
+
+
+EDGES = [[0, 0, 31, 31], [8, 16, 39, 47], [0, 0, 0, 0], [39, 47, 39, 47], [3, 3, 3, 9],
+         [4, 4, 12, 4], [0, 0, 32, 31], [0, 0, 40, 10], [0, 0, 10, 48], [5, 9, 4, 9],
+         [6, 6, 6, 5], [0, 0, 39, 47]]
+
+
+def _run(volume, rects, **kw):
+    case = pool_case(SMALL, volume, rects, **kw)
+    dut = FramePooler(SMALL, tag=unsigned(8), init=case.memory, size=case.frame_size)
+    result = run_case(case, dut, "amaranth")
+    assert_matches(case, result)
+    return case, result
+
+
+def test_random_and_edge_requests(volume):
+    rects = np.concatenate([_rects(np.random.default_rng(1), 25), EDGES])
+    codes = check_requests(rects, (40, 48), SMALL)
+    assert set(codes.tolist()) == {0, 1, 2, 3}                 # every kind of answer
+    _run(volume, rects, idle=0.3, backpressure=0.3, seed=2)
+
+
+def test_detection_pattern(volume):
+    """The paper's sliding windows, scaled to the frame: 16 x 16, step 8."""
+    rects = [[r, c, r + 15, c + 15] for r in range(0, 25, 8) for c in range(0, 33, 8)]
+    _run(volume, rects, backpressure=0.2, seed=3)
+
+
+def test_cycle_model(volume):
+    rects = np.concatenate([_rects(np.random.default_rng(4), 8), EDGES])
+    case, result = _run(volume, rects)
+    codes = check_requests(rects, (40, 48), SMALL)
+    spans = [None if code else [(int(b - a), int(d - c)) for a, b, c, d in q]
+             for code, q in zip(codes, quadrants(rects))]
+    out = result.output_cycles["o"]
+    assert out[0] == 1 + summer_cycles(spans[0])        # the checker's cycle first
+    assert [b - a for a, b in zip(out, out[1:])] == [summer_cycles(s) for s in spans[1:]]
+
+
+def test_frame_written_from_the_extractor_stream(camera):
+    """The PFV stream in FeatureExtractor's item layout, then requests."""
+    d = learned_dictionary(SMALL)
+    frame = camera[100:130, 300:340]
+    volume = extract_pfv(frame, d, SMALL)
+    rects = np.concatenate([_rects(np.random.default_rng(5), 10, frame.shape, 20),
+                            [[0, 0, 29, 39], [0, 0, 30, 5]]])
+    case = pool_case(SMALL, volume, rects, via_stream=True, idle=0.1, seed=6)
+    result = run_case(case, FramePooler(SMALL, tag=unsigned(8)), "amaranth")
+    assert_matches(case, result)
+
+
+def test_icarus_at_k_100(camera, dictionary):
+    p = CoreParams(max_width=40, max_height=24)
+    volume = extract_pfv(camera[300:324, 100:140], dictionary, p)
+    rects = np.concatenate([_rects(np.random.default_rng(7), 6, (24, 40), 24),
+                            [[0, 0, 23, 39], [2, 2, 1, 5]]])
+    case = pool_case(p, volume, rects, idle=0.2, backpressure=0.2, seed=8)
+    result = run_case(case, FramePooler(p, tag=unsigned(8), init=case.memory,
+                                        size=case.frame_size), "icarus")
+    assert_matches(case, result)
