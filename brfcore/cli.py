@@ -129,6 +129,61 @@ def cmd_sim_extract(args):
     return 1 if mismatches or result.violations else 0
 
 
+def pool_requests(shape, count, window, step, seed):
+    """`count` random rectangles of every size (some outside the frame,
+    inverted or too large) and the detection pattern: window x window boxes
+    every `step` pixels."""
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    r0, c0 = rng.integers(0, h, count), rng.integers(0, w, count)
+    r1 = r0 + rng.integers(-2, 70, count)
+    c1 = c0 + rng.integers(-2, 70, count)
+    rects = np.stack([r0, c0, np.clip(r1, 0, h + 3), np.clip(c1, 0, w + 3)], 1)
+    rects[:count // 10, 2:] = rects[:count // 10, 2:].clip(max=[h - 1, w - 1])   # borders
+    windows = [[r, c, r + window - 1, c + window - 1]
+               for r in range(0, h - window + 1, step) for c in range(0, w - window + 1, step)]
+    return np.concatenate([rects, np.array(windows, np.int64).reshape(-1, 4)])
+
+
+def cmd_sim_pool(args):
+    from amaranth.hdl import unsigned
+    from .hdl.pooler import FramePooler
+    from .model import extract_pfv
+    from .model.pool import check_requests
+    from .sim.cases import compare, pool_case, run_case
+    params = CoreParams()
+    frame = crop(load_image(args.image), args.size)
+    volume = extract_pfv(frame, _dictionary(args.dictionary, params), params)
+    rects = pool_requests(frame.shape, args.requests, args.window, args.step, args.seed)
+    if args.windows is not None:
+        rects = rects[:args.requests + args.windows]
+    case = pool_case(params, volume, rects, via_stream=True, idle=args.idle,
+                     backpressure=args.backpressure, seed=args.seed)
+    result = run_case(case, FramePooler(params, tag=unsigned(8)), args.simulator,
+                      waves=args.waves)
+    mismatches, first = compare(case, result)
+    first_request = result.input_cycles[frame.size]
+    cycles = result.cycles - first_request
+    errors = check_requests(case.coords["o"], frame.shape, params)
+    from .hdl.summation import result_layout
+    err_at = result_layout(params, unsigned(8))["error"].offset
+    doc = {"simulator": args.simulator, "size": f"{frame.shape[1]}x{frame.shape[0]}",
+           "requests": len(rects), "mismatches": mismatches, "cycles": cycles,
+           "cycles_per_request": round(cycles / max(1, len(rects)), 2),
+           "frame_load_cycles": first_request,
+           "errors_expected": int((errors != 0).sum()),
+           "errors_seen": sum(1 for word in result.outputs["o"] if (word >> err_at) & 3),
+           "windows": f"{args.window}x{args.window} step {args.step}",
+           "protocol_violations": len(result.violations)}
+    if first:
+        doc["first_mismatch"] = {"rect": first[0].coord, "expected_error":
+                                 (first[0].expected or {}).get("error"),
+                                 "got_error": (first[0].got or {}).get("error")}
+    _emit(doc, args.json)
+    return 1 if mismatches or result.violations else 0
+
+
 def pipeline_latency(params, shape, result):
     """Cycles from the pixel that completes a patch to its PFV, over the
     frame's inner pixels: {"latency_cycles": max, "latency_min": min}."""
@@ -165,8 +220,10 @@ def cmd_bench(args):
 
 
 def cmd_resources(args):
-    from .resources import resources_extract
-    _emit(resources_extract(), args.json)
+    from . import resources
+    make = {"extract": resources.resources_extract, "pool": resources.resources_pool,
+            "classify": resources.resources_classify}[args.what]
+    _emit(make(), args.json)
 
 
 def cmd_demo(args):
@@ -193,9 +250,14 @@ def parser():
     p.set_defaults(run=cmd_extract)
 
     p = sub.add_parser("sim", help="run a hardware block in simulation against the model")
-    p.add_argument("block", choices=["distance", "extract"])
+    p.add_argument("block", choices=["distance", "extract", "pool"])
     p.add_argument("--fold", type=int, default=None,
                    help="extract: distance units (1..K, default K: a pixel per clock)")
+    p.add_argument("--requests", type=int, default=200, help="pool: random rectangles")
+    p.add_argument("--window", type=int, default=64, help="pool: detection window side")
+    p.add_argument("--step", type=int, default=8, help="pool: detection window step")
+    p.add_argument("--windows", type=int, default=None,
+                   help="pool: keep only the first N detection windows")
     p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
     p.add_argument("--image", default="camera")
     p.add_argument("--size", type=_size, default=(32, 16),
@@ -207,8 +269,8 @@ def parser():
     p.add_argument("--waves", metavar="PATH",
                    help="write the trace there (VCD; FST from Icarus)")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(run=lambda a: (cmd_sim_extract if a.block == "extract" else
-                                  cmd_sim_distance)(a))
+    p.set_defaults(run=lambda a: {"extract": cmd_sim_extract, "pool": cmd_sim_pool,
+                                  "distance": cmd_sim_distance}[a.block](a))
 
     p = sub.add_parser("verilog", help="emit a block's Verilog")
     p.add_argument("block", choices=["distance", "extract"])
@@ -225,7 +287,7 @@ def parser():
     p.set_defaults(run=cmd_bench)
 
     p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
-    p.add_argument("what", choices=["extract"])
+    p.add_argument("what", choices=["extract", "pool", "classify"])
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_resources)
 

@@ -15,7 +15,7 @@ from .bits import pack_rows, unpack_rows
 from .engine import BenchConfig
 
 __all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
-           "extractor_case", "pool_case", "run_case", "compare"]
+           "extractor_case", "pool_case", "region_case", "run_case", "compare"]
 
 
 @dataclass
@@ -283,4 +283,51 @@ def pool_case(params, volume, rects, *, tag_bits=8, idle=0.0, backpressure=0.0, 
                 {"o": [tuple(r) for r in rects.tolist()]})
     case.memory = None if via_stream else memory
     case.frame_size = None if via_stream else (w, h)
+    return case
+
+
+def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=0.0,
+                backpressure=0.0, seed=0):
+    """Requests over a stored frame through RegionClassifier (model preloaded).
+
+    Expected: model.likelihoods / labels of pool_features (FV = 0 for a request
+    with an error), the FV where want_fv, the error code and the tag.
+    """
+    from amaranth.hdl import unsigned
+    from ..hdl.region_classifier import region_request_layout, region_result_layout
+    from ..model.pool import check_requests, pool_features
+    h, w = volume.shape[:2]
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    rects = rects & np.array([(1 << params.row_bits) - 1, (1 << params.col_bits) - 1] * 2)
+    errors = check_requests(rects, (h, w), params)
+    fvs = np.zeros((len(rects), params.feature_len), np.int64)
+    if (errors == 0).any():
+        fvs[errors == 0] = pool_features(volume, rects[errors == 0], params)
+    want = np.ones(len(rects), int) if want_fv is None else np.asarray(want_fv, int)
+    cl, labels = model.likelihoods(fvs), model.labels(fvs)
+    rows = len(model.bias)
+    req = region_request_layout(params, unsigned(tag_bits))
+    res = region_result_layout(params, unsigned(tag_bits))
+    limit = (1 << tag_bits) - 1
+    inputs = [("i", req.const({"r0": int(r0), "c0": int(c0), "r1": int(r1), "c1": int(c1),
+                               "tag": {"want_fv": int(want[n]), "tag": n & limit}})
+               .as_value().value) for n, (r0, c0, r1, c1) in enumerate(rects)]
+    expected = []
+    for n in range(len(rects)):
+        likelihoods = [int(v) for v in cl[n]] + [0] * (params.num_classes - rows)
+        expected.append(res.const({
+            "likelihoods": likelihoods, "label": int(labels[n]), "fv": fvs[n].tolist(),
+            "want_fv": int(want[n]), "tag": {"error": int(errors[n]), "tag": n & limit},
+        }).as_value().value)
+    memory = [0] * (params.max_width * params.max_height)
+    for n, v in enumerate(volume.reshape(h * w, -1)):
+        memory[(n // w) * params.max_width + n % w] = int.from_bytes(v.tobytes(), "little")
+    config = BenchConfig(inputs=inputs, outputs={"o": len(rects)}, idle=idle,
+                         backpressure=backpressure, seed=seed,
+                         max_cycles=8 * (len(rects) * (4 * 32 * 17 + params.num_classes *
+                                                       params.feature_len + 50) + 1000))
+    decode = lambda word: {"label": data.Const(res, word).label,
+                           "error": data.Const(res, word).tag.error}
+    case = Case(config, {"o": expected}, {"o": decode}, {"o": [tuple(r) for r in rects.tolist()]})
+    case.memory, case.frame_size = memory, (w, h)
     return case
