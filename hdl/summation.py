@@ -5,11 +5,12 @@ two pixels per cycle through two read ports (as the paper's dual-ported
 internal RAM), and counted into K accumulators saturating at 2^fv_bits - 1;
 the quadrant's counts then move into its quarter of the result. Pixel (r, c)
 is at address r * stride + c (stride = max_width). A request with an error
-code is answered at once with that code and FV = 0.
+code is answered with that code and FV = 0, walked as four empty quadrants
+(so that the result register needs no clearing logic).
 
 Cycles per request, from its acceptance to its result being valid:
     2 + sum over the 4 quadrants of (rows * ceil(cols / 2) + 1)
-(an empty quadrant counts 1; a request with an error: 1 in all), and the next
+(an empty quadrant counts 1, so a request with an error takes 6), and the next
 request is taken on the cycle its predecessor's result is. Legal: everything
 CoreParams allows.
 """
@@ -44,7 +45,7 @@ def summer_cycles(quadrant_sizes):
     """The cycle model: cycles from accepting a request to its result, for
     [(rows, cols)] of its four quadrants (None for a request with an error)."""
     if quadrant_sizes is None:
-        return 1
+        quadrant_sizes = [(0, 0)] * 4
     return 2 + sum(rows * -(-cols // 2) + 1 if rows and cols else 1
                    for rows, cols in quadrant_sizes)
 
@@ -91,20 +92,14 @@ class QuadrantSummer(wiring.Component):
                 with m.Case(n):
                     m.d.comb += [ra.eq(quad[n].ra), rb.eq(quad[n].rb),
                                  ca.eq(quad[n].ca), cb.eq(quad[n].cb)]
-        empty = (ra >= rb) | (ca >= cb)
+        empty = (ra >= rb) | (ca >= cb) | (req.error != 0)
 
         o_free = ~self.o.valid | self.o.ready
         m.d.comb += self.i.ready.eq(~running & ~finish & o_free)
         with m.If(self.i.valid & self.i.ready):
-            m.d.sync += req.eq(self.i.payload)
-            with m.If(self.i.payload.error != 0):
-                m.d.sync += [self.o.valid.eq(1), self.o.payload.fv.eq(0),
-                             self.o.payload.error.eq(self.i.payload.error),
-                             self.o.payload.tag.eq(self.i.payload.tag)]
-            with m.Else():
-                first = self.i.payload.quadrants[0]
-                m.d.sync += [running.eq(1), q.eq(0), r.eq(first.ra), c.eq(first.ca),
-                             base.eq(first.ra * stride), self.o.valid.eq(0)]
+            first = self.i.payload.quadrants[0]
+            m.d.sync += [req.eq(self.i.payload), running.eq(1), q.eq(0), r.eq(first.ra),
+                         c.eq(first.ca), base.eq(first.ra * stride), self.o.valid.eq(0)]
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
 
@@ -136,9 +131,10 @@ class QuadrantSummer(wiring.Component):
         bits0 = self.rd0.data & got0.replicate(k)
         bits1 = self.rd1.data & got1.replicate(k)
         counted = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
+        exact = p.fv_bits >= (p.max_quadrant ** 2).bit_length()     # no count can overflow
         for j in range(k):
             total = acc[j] + bits0[j] + bits1[j]
-            m.d.comb += counted[j].eq(Mux(total > top, top, total))
+            m.d.comb += counted[j].eq(total if exact else Mux(total > top, top, total))
         fv_bits = len(counted.as_value())
         fv = self.o.payload.fv.as_value()
         with m.If(finish):
@@ -148,7 +144,7 @@ class QuadrantSummer(wiring.Component):
                     with m.Case(n):
                         m.d.sync += fv[n * fv_bits:(n + 1) * fv_bits].eq(counted)
             with m.If(finish_q == 3):
-                m.d.sync += [self.o.valid.eq(1), self.o.payload.error.eq(0),
+                m.d.sync += [self.o.valid.eq(1), self.o.payload.error.eq(req.error),
                              self.o.payload.tag.eq(req.tag)]
         with m.Else():
             m.d.sync += acc.eq(counted)
