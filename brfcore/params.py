@@ -37,6 +37,7 @@ _RANGES = {
     "coef_bits": (2, 18),
     "bias_bits": (2, 40),
     "max_quadrant": (1, 2048),
+    "request_depth": (1, 65536),
 }
 
 _SPARSITY_LIMIT = 4  # |m| < 4: beyond it every threshold is saturated anyway
@@ -67,6 +68,8 @@ class CoreParams:
         Two's complement widths of a class coefficient and of a class bias.
     max_quadrant : int
         Largest quadrant side a request may have (a rectangle up to twice it).
+    request_depth : int
+        Requests the request FIFO holds (the paper keeps 5,000 in flight).
     fv_bits : int or None
         Width of a feature-vector element; None gives the exact width for the
         largest quadrant, a smaller value saturates (docs/spec.md section 5).
@@ -83,6 +86,7 @@ class CoreParams:
     coef_bits: int = 10
     bias_bits: int = 24
     max_quadrant: int = 32
+    request_depth: int = 5000
     fv_bits: int = field(default=None)
 
     def __post_init__(self):

@@ -5,7 +5,8 @@ and are written at row * max_width + col; the item marked `last` (without
 `error`) sets the frame size the requests are checked against. Requests
 (two inclusive corners and a tag) go through RequestChecker and
 QuadrantSummer, and each gets one result: its FV, or FV = 0 with its error
-code. Requests read the memory as it is: issue them once the frame they are
+code. A request FIFO of `request_depth` entries (block RAM) takes requests
+while the summer works: one per cycle until it is full. Requests read the memory as it is: issue them once the frame they are
 about has been written (its `last` item taken).
 
 This holds a whole frame of K-bit words (max_width * max_height of them): for
@@ -14,7 +15,7 @@ its place.
 """
 
 from amaranth.hdl import Module, Signal, unsigned
-from amaranth.lib import stream, wiring
+from amaranth.lib import fifo, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
@@ -37,9 +38,15 @@ class FramePooler(wiring.Component):
         Requests.
     o : Out(stream.Signature(result_layout(params, tag)))
         Results, in request order.
+    level : Out
+        Requests waiting in the FIFO.
     width, height : Out
         The size of the last frame written completely.
     """
+
+    # cycles from a request's transfer to the summer starting on it, when idle:
+    # the FIFO's two (write, buffered read) and the checker's one
+    request_latency = 2 + RequestChecker.latency
 
     def __init__(self, params, *, tag=unsigned(0), init=None, size=(0, 0)):
         self.params = params
@@ -49,6 +56,7 @@ class FramePooler(wiring.Component):
             "pfv": In(stream.Signature(pfv_layout(params, pixel_tag_layout(params)))),
             "i": In(stream.Signature(request_layout(params, tag))),
             "o": Out(stream.Signature(result_layout(params, tag))),
+            "level": Out(range(params.request_depth + 1)),
             "width": Out(range(params.max_width + 1), init=size[0]),
             "height": Out(range(params.max_height + 1), init=size[1]),
         })
@@ -61,8 +69,14 @@ class FramePooler(wiring.Component):
             init=self._init or [])
         m.submodules.check = check = RequestChecker(p, tag=self._tag)
         m.submodules.summer = summer = self._summer
-        wiring.connect(m, wiring.flipped(self.i), check.i)
+        m.submodules.requests = requests = fifo.SyncFIFOBuffered(
+            width=len(self.i.payload.as_value()), depth=p.request_depth)
+        m.d.comb += [requests.w_data.eq(self.i.payload), requests.w_en.eq(self.i.valid),
+                     self.i.ready.eq(requests.w_rdy),
+                     check.i.payload.eq(requests.r_data), check.i.valid.eq(requests.r_rdy),
+                     requests.r_en.eq(check.i.ready)]
         wiring.connect(m, check.o, summer.i)
+        m.d.comb += self.level.eq(requests.level)
         wiring.connect(m, summer.o, wiring.flipped(self.o))
         m.d.comb += [check.width.eq(self.width), check.height.eq(self.height)]
         for port in (summer.rd0, summer.rd1):

@@ -48,6 +48,17 @@ def test_random_and_edge_requests(volume):
     _run(volume, rects, idle=0.3, backpressure=0.3, seed=2)
 
 
+def test_a_full_request_fifo_holds_the_requester(volume):
+    """With room for two requests, the requester waits; nothing is lost."""
+    p = SMALL.replace(request_depth=2)
+    rects = np.concatenate([_rects(np.random.default_rng(9), 12), EDGES[:4]])
+    case = pool_case(p, volume, rects, backpressure=0.5, seed=10)
+    dut = FramePooler(p, tag=unsigned(8), init=case.memory, size=case.frame_size)
+    result = run_case(case, dut, "amaranth")
+    assert_matches(case, result)
+    assert max(b - a for a, b in zip(result.input_cycles, result.input_cycles[1:])) > 10
+
+
 def test_detection_pattern(volume):
     """The paper's sliding windows, scaled to the frame: 16 x 16, step 8."""
     rects = [[r, c, r + 15, c + 15] for r in range(0, 25, 8) for c in range(0, 33, 8)]
@@ -61,7 +72,7 @@ def test_cycle_model(volume):
     spans = [None if code else [(int(b - a), int(d - c)) for a, b, c, d in q]
              for code, q in zip(codes, quadrants(rects))]
     out = result.output_cycles["o"]
-    assert out[0] == 1 + summer_cycles(spans[0])        # the checker's cycle first
+    assert out[0] == FramePooler.request_latency + summer_cycles(spans[0])
     assert [b - a for a, b in zip(out, out[1:])] == [summer_cycles(s) for s in spans[1:]]
 
 

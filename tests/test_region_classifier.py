@@ -33,7 +33,7 @@ def _setup(camera, params, dictionary, shape):
     k = params.num_fields
     labels = (fvs[:, :k].sum(1) + fvs[:, 2 * k:3 * k].sum(1) >
               fvs[:, k:2 * k].sum(1) + fvs[:, 3 * k:].sum(1)).astype(int)
-    model = train_classifier(fvs, labels, params).quantized
+    model = train_classifier(fvs, labels, params, max_iter=20000).quantized
     return volume, rects, model
 
 
