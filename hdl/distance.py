@@ -176,13 +176,16 @@ class PatchDistance(wiring.Component):
     def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
                  double_buffered=False):
         self.params = params
-        self._dictionary, self._tag = dictionary, tag
-        self.double_buffered = double_buffered
-        self.fold = params.num_fields if fold is None else fold
-        _check(self, params, dictionary, self.fold)
-        self.cycles_per_patch = -(-params.num_fields // self.fold)
-        c = self.cycles_per_patch
-        self.latency = PatchBinarizer.latency + (1 if c == 1 else c + 1)
+        self._tag, self.double_buffered = tag, double_buffered
+        try:
+            self._distance = HammingDistance(params, dictionary=dictionary, fold=fold, tag=tag,
+                                             double_buffered=double_buffered)
+        except Exception:
+            self._MustUse__silence = True
+            raise
+        self.fold = self._distance.fold
+        self.cycles_per_patch = self._distance.cycles_per_patch
+        self.latency = PatchBinarizer.latency + self._distance.latency
         super().__init__({
             "i": In(stream.Signature(patch_in_layout(params, tag))),
             "o": Out(stream.Signature(dv_layout(params, tag))),
@@ -200,9 +203,7 @@ class PatchDistance(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         m.submodules.binarize = binarize = PatchBinarizer(self.params, tag=self._tag)
-        m.submodules.distance = distance = HammingDistance(
-            self.params, dictionary=self._dictionary, fold=self.fold, tag=self._tag,
-            double_buffered=self.double_buffered)
+        m.submodules.distance = distance = self._distance
         wiring.connect(m, binarize.o, distance.i)
         wiring.connect(m, distance.o, wiring.flipped(self.o))
 
