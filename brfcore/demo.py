@@ -1,5 +1,6 @@
 """`make demo`: the default dictionary, the PFV volume of a real image, the
-binarize + distance block in simulation against the model, and a report."""
+binarize + distance block and the whole feature extractor in simulation
+against the model, and a report."""
 
 import json
 import time
@@ -15,7 +16,7 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
     from .model import default_dictionary, extract_pfv, unpack_pfv
     from .model.exactness import disagreement
     from .model.images import bundled_image
-    from .sim.cases import compare, distance_case, run_case
+    from .sim.cases import compare, distance_case, extractor_case, run_case
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -39,6 +40,18 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
     mismatches, _ = compare(case, result)
     exact = disagreement([image], dictionary, params)
 
+    # the whole extraction pipeline: framed video in, one PFV per pixel out
+    from .hdl.extractor import FeatureExtractor
+    small = params.replace(max_width=64, max_height=32)
+    video = image[top - 4:top + 20, left - 4:left + 36]
+    extractor = FeatureExtractor(small, dictionary=dictionary)
+    frame_case = extractor_case(small, dictionary, [video, video[:12, :20]], idle=0.2,
+                                backpressure=0.2, seed=2)
+    start = time.perf_counter()
+    frame_result = run_case(frame_case, extractor, simulator)
+    frame_s = time.perf_counter() - start
+    frame_mismatches, _ = compare(frame_case, frame_result)
+
     report = {
         "params": params.as_dict(),
         "dictionary": {"fields": dictionary.num_fields, "patch_size": dictionary.patch_size,
@@ -55,12 +68,21 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
                      "protocol_violations": len(result.violations),
                      "cycles": result.cycles, "latency_cycles": dut.latency,
                      "idle": 0.2, "backpressure": 0.2, "wall_s": round(sim_s, 2)},
+        "extraction_hardware": {
+            "block": "FeatureExtractor (line buffers, binarize, distances, sigma threshold)",
+            "simulator": simulator, "frames": ["40x24", "20x12"],
+            "pixels": len(frame_case.expected["o"]), "mismatches": frame_mismatches,
+            "protocol_violations": len(frame_result.violations),
+            "cycles": frame_result.cycles, "latency_cycles": extractor.latency,
+            "idle": 0.2, "backpressure": 0.2, "wall_s": round(frame_s, 2)},
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     _plot(out / "report.png", image, dictionary, bits, (top, left, region))
     print(json.dumps(report["hardware"]))
+    print(json.dumps(report["extraction_hardware"]))
     print(f"wrote {out / 'report.json'} and {out / 'report.png'}")
-    return 0 if mismatches == 0 and not result.violations else 1
+    clean = not (mismatches or result.violations or frame_mismatches or frame_result.violations)
+    return 0 if clean else 1
 
 
 def _plot(path, image, dictionary, bits, region):
