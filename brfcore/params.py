@@ -147,6 +147,11 @@ class CoreParams:
         return _bits(self.num_fields - 1)
 
     @property
+    def patch_lag(self):
+        """L = W-1-A: the PFV of pixel n is ready with pixel n + L*X + L."""
+        return self.patch_size - 1 - self.patch_anchor
+
+    @property
     def pixel_max(self):
         return (1 << self.pixel_bits) - 1
 
@@ -226,6 +231,11 @@ class CoreParams:
     def feature_len(self):
         """G = 4K, elements of a feature vector."""
         return 4 * self.num_fields
+
+    @property
+    def fv_saturates(self):
+        """fv_bits is below the exact width: quadrant counts must saturate."""
+        return self.fv_bits < _bits(self.max_quadrant * self.max_quadrant)
 
     @property
     def fv_max(self):

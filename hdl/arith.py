@@ -2,7 +2,7 @@
 
 from amaranth.hdl import Value
 
-__all__ = ["tree_sum", "popcount"]
+__all__ = ["tree_sum", "popcount", "first_code"]
 
 
 def tree_sum(values):
@@ -14,6 +14,14 @@ def tree_sum(values):
         paired = [a + b for a, b in zip(values[0::2], values[1::2])]
         values = paired + values[len(paired) * 2:]
     return values[0]
+
+
+def first_code(m, target, cases):
+    """Drive `target` with the code of the first true condition of
+    [(condition, code)], 0 when none holds: a priority encoder of error codes."""
+    for n, (condition, code) in enumerate(cases):
+        with (m.If if n == 0 else m.Elif)(condition):
+            m.d.comb += target.eq(code)
 
 
 def popcount(value):

@@ -64,7 +64,7 @@ class FeatureExtractor(wiring.Component):
         pixel, the fold), then the pipeline latency less the C-1 cycles of the
         last item already counted."""
         p = self.params
-        lag = p.patch_size - 1 - p.patch_anchor
+        lag = p.patch_lag
         c = self.cycles_per_pixel
         return lag * width + lag + width * height * c + self.latency - (c - 1)
 

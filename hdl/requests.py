@@ -13,6 +13,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..model.pool import RequestError
+from .arith import first_code
 
 __all__ = ["RequestChecker", "request_layout", "checked_layout", "quadrant_layout"]
 
@@ -76,12 +77,9 @@ class RequestChecker(wiring.Component):
                   (req.c0 >= self.width) | (req.c1 >= self.width)
         inverted = (req.r1 < req.r0) | (req.c1 < req.c0)
         too_large = (rows - (rows >> 1) > p.max_quadrant) | (cols - (cols >> 1) > p.max_quadrant)
-        with m.If(outside):
-            m.d.comb += error.eq(RequestError.OUT_OF_FRAME)
-        with m.Elif(inverted):
-            m.d.comb += error.eq(RequestError.INVERTED)
-        with m.Elif(too_large):
-            m.d.comb += error.eq(RequestError.TOO_LARGE)
+        first_code(m, error, [(outside, RequestError.OUT_OF_FRAME),
+                              (inverted, RequestError.INVERTED),
+                              (too_large, RequestError.TOO_LARGE)])
 
         m.d.comb += self.i.ready.eq(~self.o.valid | self.o.ready)
         with m.If(self.i.valid & self.i.ready):

@@ -131,10 +131,9 @@ class QuadrantSummer(wiring.Component):
         bits0 = self.rd0.data & got0.replicate(k)
         bits1 = self.rd1.data & got1.replicate(k)
         counted = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
-        exact = p.fv_bits >= (p.max_quadrant ** 2).bit_length()     # no count can overflow
         for j in range(k):
             total = acc[j] + bits0[j] + bits1[j]
-            m.d.comb += counted[j].eq(total if exact else Mux(total > top, top, total))
+            m.d.comb += counted[j].eq(Mux(total > top, top, total) if p.fv_saturates else total)
         fv_bits = len(counted.as_value())
         fv = self.o.payload.fv.as_value()
         with m.If(finish):

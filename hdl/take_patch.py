@@ -22,6 +22,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..model.video import VideoError
+from .arith import first_code
 from .layouts import patch_layout, pixel_tag_layout, video_layout, video_status_signature
 
 __all__ = ["TakePatch", "patch_item_layout"]
@@ -68,13 +69,13 @@ class TakePatch(wiring.Component):
         """Cycles for one well-formed frame, pixels offered every cycle and the
         output always ready: a pixel per cycle, then the D-item flush, plus the
         latency."""
-        lag = params.patch_size - 1 - params.patch_anchor
+        lag = params.patch_lag
         return width * height + lag * width + lag + TakePatch.latency
 
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        w, lag = p.patch_size, p.patch_size - 1 - p.patch_anchor
+        w, lag = p.patch_size, p.patch_lag
 
         m.submodules.lines = lines = Memory(
             shape=data.ArrayLayout(unsigned(p.pixel_bits), w - 1), depth=p.max_width, init=[])
@@ -109,14 +110,10 @@ class TakePatch(wiring.Component):
         too_small = (~width_known & (px.eof | (eol & (x + 1 < w)))) | (px.eof & (y + 1 < w))
         wrong_eol = width_known & (eol != (x == width - 1))
         fault_code = Signal(3)
-        with m.If(early_sof):
-            m.d.comb += fault_code.eq(VideoError.EARLY_SOF)
-        with m.Elif(too_large):
-            m.d.comb += fault_code.eq(VideoError.TOO_LARGE)
-        with m.Elif(too_small):
-            m.d.comb += fault_code.eq(VideoError.TOO_SMALL)
-        with m.Elif(wrong_eol):
-            m.d.comb += fault_code.eq(Const(VideoError.SHORT_LINE) + ~eol)
+        first_code(m, fault_code, [(early_sof, VideoError.EARLY_SOF),
+                                   (too_large, VideoError.TOO_LARGE),
+                                   (too_small, VideoError.TOO_SMALL),
+                                   (wrong_eol, Const(VideoError.SHORT_LINE) + ~eol)])
         faulty = fault_code != 0
 
         with m.If(framing):

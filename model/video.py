@@ -51,7 +51,7 @@ def frame_events(frame):
 def take_patch_items(events, params):
     """The items of a stream, and the counters: (items, frames, errors, last_error)."""
     w, a = params.patch_size, params.patch_anchor
-    lag = w - 1 - a
+    lag = params.patch_lag
     zero = (0,) * params.patch_bits
     items, frames, errors, last_error = [], 0, 0, VideoError.NONE
     state, i = "idle", 0

@@ -224,6 +224,11 @@ def _frame_words(params, frame, dictionary, video, layout):
     return [int(x) for x in words_in], words_out, list(zip(rows.tolist(), cols.tolist()))
 
 
+def _largest_request_cycles(params):
+    from ..hdl.summation import summer_cycles
+    return summer_cycles([(params.max_quadrant, params.max_quadrant)] * 4)
+
+
 def _describe_pfv(layout, word):
     value = data.Const(layout, word)
     tag = value.tag
@@ -273,7 +278,7 @@ def pool_case(params, volume, rects, *, tag_bits=8, idle=0.0, backpressure=0.0, 
     err_at, tag_at = res["error"].offset, res["tag"].offset
     expected = [fv | (int(e) << err_at) | ((n & limit) << tag_at)
                 for n, (fv, e) in enumerate(zip(fv_words, errors))]
-    budget = sum(2 + 4 * 32 * 17 for _ in rects) + len(inputs)
+    budget = len(rects) * _largest_request_cycles(params) + len(inputs)
     config = BenchConfig(inputs=inputs, outputs={"o": len(rects)}, idle=idle,
                          backpressure=backpressure, seed=seed, max_cycles=4 * budget + 1000)
     decode = lambda word: {"error": (word >> err_at) & 3, "tag": word >> tag_at,
@@ -324,7 +329,7 @@ def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=
         memory[(n // w) * params.max_width + n % w] = int.from_bytes(v.tobytes(), "little")
     config = BenchConfig(inputs=inputs, outputs={"o": len(rects)}, idle=idle,
                          backpressure=backpressure, seed=seed,
-                         max_cycles=8 * (len(rects) * (4 * 32 * 17 + params.num_classes *
+                         max_cycles=8 * (len(rects) * (_largest_request_cycles(params) + params.num_classes *
                                                        params.feature_len + 50) + 1000))
     decode = lambda word: {"label": data.Const(res, word).label,
                            "error": data.Const(res, word).tag.error}
