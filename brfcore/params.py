@@ -38,6 +38,8 @@ _RANGES = {
     "bias_bits": (2, 40),
     "max_quadrant": (1, 2048),
     "request_depth": (1, 65536),
+    "mem_burst": (1, 256),
+    "mem_pending": (1, 64),
 }
 
 _SPARSITY_LIMIT = 4  # |m| < 4: beyond it every threshold is saturated anyway
@@ -73,6 +75,15 @@ class CoreParams:
     fv_bits : int or None
         Width of a feature-vector element; None gives the exact width for the
         largest quadrant, a smaller value saturates (docs/spec.md section 5).
+    band_lines : int or None
+        R, lines of PFVs the internal band RAM holds for the summation (the
+        paper's 64); at least the tallest request (2 * max_quadrant rows, or
+        max_height), at most max_height. None gives min(max(64, 2 *
+        max_quadrant), max_height).
+    mem_burst : int
+        Words of an external-memory burst (Avalon-MM burstcount), 1..256.
+    mem_pending : int
+        Read bursts the external-memory master keeps in flight, 1..64.
     """
 
     patch_size: int = 4
@@ -88,6 +99,9 @@ class CoreParams:
     max_quadrant: int = 32
     request_depth: int = 5000
     fv_bits: int = field(default=None)
+    band_lines: int = field(default=None)
+    mem_burst: int = 32
+    mem_pending: int = 8
 
     def __post_init__(self):
         for name, (lo, hi) in _RANGES.items():
@@ -119,6 +133,15 @@ class CoreParams:
         elif not 1 <= self.fv_bits <= exact:
             raise ValueError(f"fv_bits = {self.fv_bits} is out of range: allowed 1..{exact} "
                              f"(exact width for max_quadrant = {self.max_quadrant})")
+        tallest = min(2 * self.max_quadrant, self.max_height)
+        if self.band_lines is None:
+            object.__setattr__(self, "band_lines",
+                               min(max(64, 2 * self.max_quadrant), self.max_height))
+        elif isinstance(self.band_lines, bool) or not isinstance(self.band_lines, int):
+            raise TypeError(f"band_lines must be an integer or None, not {self.band_lines!r}")
+        elif not tallest <= self.band_lines <= self.max_height:
+            raise ValueError(f"band_lines = {self.band_lines} is out of range: allowed "
+                             f"{tallest}..{self.max_height} (the tallest request .. max_height)")
         if self.coef_bits + self.fv_bits > 48:
             raise ValueError(f"coef_bits + fv_bits = {self.coef_bits + self.fv_bits} is out "
                              f"of range: allowed up to 48 (one product per multiplier)")
@@ -268,6 +291,36 @@ class CoreParams:
     @property
     def label_bits(self):
         return _bits(self.num_classes - 1)
+
+    # -- PFV store: external memory and band (docs/spec.md section 10) -----------
+    @property
+    def mem_data_bits(self):
+        """Width of the external-memory data bus: one PFV per word, a power of two >= 8."""
+        return max(8, 1 << (self.num_fields - 1).bit_length())
+
+    @property
+    def mem_word_bytes(self):
+        return self.mem_data_bits // 8
+
+    @property
+    def frame_words(self):
+        """Words of one frame buffer in external memory (pixel (r, c) at r * max_width + c)."""
+        return self.max_width * self.max_height
+
+    @property
+    def mem_bytes(self):
+        """External memory the core uses: two frame buffers."""
+        return 2 * self.frame_words * self.mem_word_bytes
+
+    @property
+    def burst_bits(self):
+        """Bits of the Avalon-MM burstcount signal (values 1..mem_burst)."""
+        return _bits(self.mem_burst)
+
+    @property
+    def band_words(self):
+        """Words of the internal band RAM: R lines of max_width PFVs."""
+        return self.band_lines * self.max_width
 
 
 def _isqrt(n):

@@ -4,7 +4,9 @@ For each quadrant in turn, the PFVs of its pixels are read from a PFV memory,
 two pixels per cycle through two read ports (as the paper's dual-ported
 internal RAM), and counted into K accumulators saturating at 2^fv_bits - 1;
 the quadrant's counts then move into its quarter of the result. Pixel (r, c)
-is at address r * stride + c (stride = max_width). A request with an error
+is at address r * stride + c (stride = max_width), or, reading a band of
+`band_lines` lines (hdl.band), at slot(r) * stride + c with slot(r) = lo_slot +
+r - lo mod band_lines, lo and lo_slot held while `reading`. A request with an error
 code is answered with that code and FV = 0, walked as four empty quadrants
 (so that the result register needs no clearing logic).
 
@@ -59,16 +61,32 @@ class QuadrantSummer(wiring.Component):
     o : Out(stream.Signature(result_layout(params, tag)))
     rd0, rd1 : Out(pfv_read_signature(params))
         Two read ports of the PFV memory.
+    reading : Out(1)
+        A request's reads are under way.
+    lo, lo_slot : In (with band_lines)
+        The band's first line and its slot.
     """
 
-    def __init__(self, params, *, tag=unsigned(0)):
-        self.params = params
-        super().__init__({
+    def __init__(self, params, *, tag=unsigned(0), band_lines=None):
+        self.params, self.band_lines = params, band_lines
+        members = {
             "i": In(stream.Signature(checked_layout(params, tag))),
             "o": Out(stream.Signature(result_layout(params, tag))),
             "rd0": Out(pfv_read_signature(params)),
             "rd1": Out(pfv_read_signature(params)),
-        })
+            "reading": Out(1),
+        }
+        if band_lines is not None:
+            members |= {"lo": In(range(params.max_height + 1)), "lo_slot": In(range(band_lines))}
+        super().__init__(members)
+
+    def _slot(self, m, row):
+        """The memory row of frame row `row`: itself, or its band slot."""
+        if self.band_lines is None:
+            return row
+        slot = Signal(range(2 * self.band_lines))
+        m.d.comb += slot.eq(self.lo_slot + (row - self.lo))
+        return Mux(slot >= self.band_lines, slot - self.band_lines, slot)
 
     def elaborate(self, platform):
         m = Module()
@@ -80,7 +98,9 @@ class QuadrantSummer(wiring.Component):
         r = Signal(p.row_bits + 1)
         c = Signal(p.col_bits + 1)
         base = Signal(range(stride * (p.max_height + 1)))
-        running = Signal()
+        slot = Signal(range(p.max_height + 1))         # memory row of row r
+        last_slot = p.max_height if self.band_lines is None else self.band_lines - 1
+        running = self.reading
         acc = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
         # what the reads of the last cycle bring: one or two pixels, a quadrant end
         got0, got1, finish, finish_q = Signal(), Signal(), Signal(), Signal(2)
@@ -98,8 +118,10 @@ class QuadrantSummer(wiring.Component):
         m.d.comb += self.i.ready.eq(~running & ~finish & o_free)
         with m.If(self.i.valid & self.i.ready):
             first = self.i.payload.quadrants[0]
+            start = self._slot(m, first.ra)
             m.d.sync += [req.eq(self.i.payload), running.eq(1), q.eq(0), r.eq(first.ra),
-                         c.eq(first.ca), base.eq(first.ra * stride), self.o.valid.eq(0)]
+                         c.eq(first.ca), slot.eq(start), base.eq(start * stride),
+                         self.o.valid.eq(0)]
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
 
@@ -115,15 +137,20 @@ class QuadrantSummer(wiring.Component):
                     with m.Switch(q):
                         for n in range(3):
                             with m.Case(n):
+                                start = self._slot(m, quad[n + 1].ra)
                                 m.d.sync += [r.eq(quad[n + 1].ra), c.eq(quad[n + 1].ca),
-                                             base.eq(quad[n + 1].ra * stride)]
+                                             slot.eq(start), base.eq(start * stride)]
                 m.d.sync += q.eq(nxt)
             with m.Else():
                 m.d.comb += [self.rd0.addr.eq(base + c), self.rd0.en.eq(1),
                              self.rd1.addr.eq(base + c + 1), self.rd1.en.eq(c + 1 < cb)]
                 m.d.sync += [got0.eq(1), got1.eq(c + 1 < cb)]
                 with m.If(c + 2 >= cb):
-                    m.d.sync += [c.eq(ca), r.eq(r + 1), base.eq(base + stride)]
+                    m.d.sync += [c.eq(ca), r.eq(r + 1)]
+                    with m.If(slot == last_slot):
+                        m.d.sync += [slot.eq(0), base.eq(0)]
+                    with m.Else():
+                        m.d.sync += [slot.eq(slot + 1), base.eq(base + stride)]
                 with m.Else():
                     m.d.sync += c.eq(c + 2)
 

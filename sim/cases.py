@@ -15,7 +15,8 @@ from .bits import pack_rows, unpack_rows
 from .engine import BenchConfig
 
 __all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
-           "extractor_case", "pool_case", "region_case", "run_case", "compare"]
+           "extractor_case", "pool_case", "region_case", "band_case", "pfv_items", "run_case",
+           "compare"]
 
 
 @dataclass
@@ -335,4 +336,74 @@ def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=
                            "error": data.Const(res, word).tag.error}
     case = Case(config, {"o": expected}, {"o": decode}, {"o": [tuple(r) for r in rects.tolist()]})
     case.memory, case.frame_size = memory, (w, h)
+    return case
+
+
+def pfv_items(params, volume, *, error_at=None):
+    """The extractor's item stream of one frame's PFV volume, as words; with
+    `error_at` = n, the frame breaks off after n items with an error item."""
+    from ..hdl.layouts import pixel_tag_layout
+    from ..hdl.threshold import pfv_layout
+    item = pfv_layout(params, pixel_tag_layout(params))
+    h, w = volume.shape[:2]
+    words = [int.from_bytes(v.tobytes(), "little") for v in volume.reshape(h * w, -1)]
+    count = len(words) if error_at is None else error_at
+    out = [item.const({"pfv": words[n], "tag": {
+        "row": n // w, "col": n % w, "first": int(n == 0),
+        "last": int(error_at is None and n == h * w - 1)}}).as_value().value
+        for n in range(count)]
+    if error_at is not None:
+        out.append(item.const({"tag": {"last": 1, "border": 1, "error": 1}}).as_value().value)
+    return out
+
+
+def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0, seed=0,
+              probes=True):
+    """Frames through BandPoolerBench and one group of requests per frame.
+
+    `frames` = [volume or (volume, error_at)]: a frame broken off after
+    `error_at` items keeps its complete rows. The PFV items and the requests
+    run as two independent lanes, so requests meet frames still coming in.
+    Expected: model.store.group_results; the memory model must see no Avalon
+    rule broken, and every group must finish.
+    """
+    from amaranth.hdl import unsigned
+    from ..hdl.band_pooler import group_tag_layout
+    from ..hdl.requests import request_layout
+    from ..hdl.summation import result_layout
+    from ..model.store import group_results
+    gtag = group_tag_layout(unsigned(tag_bits))
+    req, res = request_layout(params, gtag), result_layout(params, gtag)
+    limit = (1 << tag_bits) - 1
+    mask = np.array([(1 << params.row_bits) - 1, (1 << params.col_bits) - 1] * 2)
+    inputs, stored, rects_all = [], [], []
+    for frame in frames:
+        volume, error_at = frame if isinstance(frame, tuple) else (frame, None)
+        inputs += [("pfv", word) for word in pfv_items(params, volume, error_at=error_at)]
+        rows = volume.shape[0] if error_at is None else error_at // volume.shape[1]
+        stored.append(volume[:rows])
+    groups = [np.asarray(g, np.int64).reshape(-1, 4) & mask for g in groups]
+    expected, n = [], 0
+    for g, ((fvs, codes), rects) in enumerate(zip(group_results(stored, groups, params), groups)):
+        if not len(rects):
+            raise ValueError(f"group {g} is empty: a group has at least its last request")
+        fv_words = pack_rows(fvs, params.fv_bits)
+        for k, (r0, c0, r1, c1) in enumerate(rects.tolist()):
+            tag = {"tag": n & limit, "last": int(k == len(rects) - 1)}
+            inputs.append(("i", req.const({"r0": r0, "c0": c0, "r1": r1, "c1": c1, "tag": tag})
+                           .as_value().value))
+            expected.append(res.const({"error": int(codes[k]), "tag": tag}).as_value().value
+                            | fv_words[k])
+            rects_all.append((g, r0, c0, r1, c1))
+            n += 1
+    err_at, tag_at = res["error"].offset, res["tag"].offset
+    budget = n * _largest_request_cycles(params) + 4 * len(inputs)
+    config = BenchConfig(inputs=inputs, outputs={"o": n}, idle=idle, backpressure=backpressure,
+                         seed=seed, max_cycles=4 * budget + 5000, lanes=True,
+                         probes=["violations", "groups"] if probes else [])
+    decode = lambda word: {"error": (word >> err_at) & 3, "tag": word >> tag_at,
+                           "fv": unpack_rows([word & ((1 << err_at) - 1)], params.fv_bits,
+                                             params.feature_len)[0].tolist()}
+    case = Case(config, {"o": expected}, {"o": decode}, {"o": rects_all},
+                probes={"violations": 0, "groups": len(groups) & 0xFFFF} if probes else {})
     return case
