@@ -90,7 +90,7 @@ class PfvWriter(wiring.Component):
         open_ = Signal(_burst_layout(p))    # the burst being gathered
         desc = data.View(_burst_layout(p), bursts.w_data)
 
-        may_begin = (begun - self.released) < 2
+        may_begin = (begun - self.released)[:16] < 2
         room = words.w_rdy & bursts.w_rdy
         m.d.comb += self.pfv.ready.eq(room & ~closing & (~tag.first | tag.error | may_begin))
         take = self.pfv.valid & self.pfv.ready

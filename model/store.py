@@ -28,3 +28,110 @@ def group_results(frames, groups, params):
             fvs[good] = pool_features(volume, rects[good], params)
         results.append((fvs, codes))
     return results
+
+
+def _summer_cycles(rect, params):
+    from ..hdl.summation import summer_cycles
+    from .pool import quadrants
+    if check_requests([rect], (params.max_height, params.max_width), params)[0]:
+        return summer_cycles(None)
+    return summer_cycles([(rb - ra, cb - ca) for ra, rb, ca, cb in quadrants([rect])[0]])
+
+
+class _Fetcher:
+    """The band's read bursts over time, for a memory without wait states that
+    answers a read command taken on cycle c from cycle c + latency, one word a
+    cycle, in order (hdl.band, sim.memory_model)."""
+
+    def __init__(self, params, width, latency, lines_ready, start):
+        self.p, self.latency = params, latency
+        self.sizes = [min(params.mem_burst, width - c) for c in range(0, width, params.mem_burst)]
+        self.issue, self.pop, self.first_issue = [], [], {}
+        self.filled_at = {y: start for y in range(lines_ready)}
+        self.next_line = lines_ready
+
+    def start_line(self, allowed):
+        """Issue the bursts of the next line, its first no earlier than `allowed`."""
+        pending = self.p.mem_pending
+        for n, size in enumerate(self.sizes):
+            k = len(self.issue)
+            c = allowed if n == 0 else self.issue[-1] + 1
+            if k:
+                c = max(c, self.issue[-1] + 1)
+            if k >= pending:
+                c = max(c, self.pop[k - pending] + 1)       # a slot of the in-flight FIFO
+            first = c + self.latency
+            if k:
+                first = max(first, self.pop[-1])           # behind the last burst's words
+            if n == 0:
+                self.first_issue[self.next_line] = k
+            self.issue.append(c)
+            self.pop.append(first + size)                  # cycle its last word is taken
+        self.filled_at[self.next_line] = self.pop[-1] + 1
+        self.next_line += 1
+
+    def started_before(self, cycle):
+        """The next line to start, as the band counts it on `cycle`."""
+        line = self.next_line
+        while line - 1 in self.first_issue and self.issue[self.first_issue[line - 1]] >= cycle:
+            line -= 1
+        return line
+
+    def cancel_from(self, cycle):
+        """Forget the lines that would start on or after `cycle` (hold)."""
+        while self.next_line - 1 in self.first_issue and \
+                self.issue[self.first_issue[self.next_line - 1]] >= cycle:
+            line = self.next_line - 1
+            del self.issue[self.first_issue[line]:], self.pop[self.first_issue[line]:]
+            del self.first_issue[line], self.filled_at[line]
+            self.next_line = line
+
+    @property
+    def idle_at(self):
+        return self.pop[-1] + 1 if self.pop else 0
+
+
+def band_schedule(rects, params, frame_shape, *, latency, start, lines_ready=None):
+    """Cycle of each request's result through BandPooler: the model of its
+    address calculator and fetcher (docs/spec.md section 10).
+
+    Assumes: the frame (height, width) is in memory, every request of the
+    group is queued, results are taken at once, the memory has no wait states
+    and a fixed latency, and the first request is taken by the summer on cycle
+    `start` with the band holding lines 0 .. lines_ready - 1 (default all it
+    can) and its fetcher idle.
+    """
+    p = params
+    height, width = frame_shape
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    codes = check_requests(rects, frame_shape, p)
+    ready = min(p.band_lines, height) if lines_ready is None else lines_ready
+    fetch = _Fetcher(p, width, latency, ready, start)
+    lo = 0
+
+    def fill(allowed):
+        while fetch.next_line < min(height, lo + p.band_lines):
+            fetch.start_line(allowed)
+
+    results, accept, cycles = [], start, 0
+    for k, rect in enumerate(rects):
+        if k:
+            free = accept + cycles                  # the summer takes the next request
+            reads_end = free - 1                    # first cycle without reads
+            visible = accept + 1                    # the request reaches the address calculator
+            top, bottom = int(rect[0]), int(rect[2])
+            if codes[k]:
+                accept = free
+            else:
+                if top < lo or top > fetch.started_before(visible):
+                    fetch.cancel_from(visible)      # hold: no new line; wait till quiet; rebase
+                    quiet = max(reads_end, fetch.idle_at, visible)
+                    lo, fetch.next_line, fetch.filled_at = top, top, {}
+                    fill(quiet + 1)
+                elif top > lo:
+                    lo = top                        # slide once the reads are done
+                    fill(reads_end + 1)
+                accept = max(free, fetch.filled_at[bottom])
+        cycles = _summer_cycles(rect, p)
+        results.append(accept + cycles)
+    return results

@@ -122,7 +122,7 @@ class AvalonMemoryModel(wiring.Component):
         sent = Signal(p.burst_bits)
         last_due = Signal(32)
         rd = store.read_port()
-        go = queue.r_rdy & (now - head.due < (1 << 31)) & ~(rnd[20:28] < t.gap)
+        go = queue.r_rdy & ((now - head.due)[:32] < (1 << 31)) & ~(rnd[20:28] < t.gap)
         m.d.comb += [rd.addr.eq((head.word + sent)[:word_bits]), rd.en.eq(1)]
         m.d.sync += bus.readdatavalid.eq(go)
         m.d.comb += bus.readdata.eq(rd.data)
