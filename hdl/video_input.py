@@ -7,7 +7,9 @@ Guide", UG 683416, 2.2 and 2.2.1): the first beat of a packet holds its type in
 the low nibble, 0 = video, 15 = control (then nine nibbles: width[15:0],
 height[15:0], interlacing[3:0], most significant first, one per beat in the
 low 4 bits), anything else is skipped and counted. One colour plane of
-`pixel_bits` per beat, readyLatency 0.
+`pixel_bits` per beat, readyLatency 0 (a VIP source with readyLatency 1 is
+connected through the timing adapter Platform Designer inserts, Platform
+Designer user guide UG 683364, 3.2.1 "Avalon-ST Adapters").
 
 A video packet becomes (pixel, sof, eol, eof), docs/spec.md section 8: sof on
 its first pixel, eol every X pixels, eof on endofpacket. X (and H) come from
