@@ -400,6 +400,7 @@ def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0,
     budget = n * _largest_request_cycles(params) + 4 * len(inputs)
     config = BenchConfig(inputs=inputs, outputs={"o": n}, idle=idle, backpressure=backpressure,
                          seed=seed, max_cycles=4 * budget + 5000, lanes=True,
+                         drain_cycles=256 + 4 * params.max_width,    # the last group closes
                          probes=["violations", "groups"] if probes else [])
     decode = lambda word: {"error": (word >> err_at) & 3, "tag": word >> tag_at,
                            "fv": unpack_rows([word & ((1 << err_at) - 1)], params.fv_bits,

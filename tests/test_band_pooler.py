@@ -1,0 +1,123 @@
+"""The PFV store through external memory: frames in, groups of requests served from the band."""
+
+import numpy as np
+import pytest
+from amaranth.hdl import unsigned
+
+from brfcore import CoreParams
+from brfcore.model import extract_pfv
+from brfcore.model.pool import check_requests
+from brfcore.model.store import band_schedule
+from brfcore.model.store import _summer_cycles as request_cycles
+from brfcore.sim.cases import band_case, run_case
+from brfcore.sim.memory_model import BandPoolerBench, MemoryTiming
+
+from conftest import assert_matches, learned_dictionary
+
+# 24 x 40 frames, quadrants up to 6: the tallest request has 12 rows
+SMALL = CoreParams(max_width=24, max_height=40, num_fields=8, max_quadrant=6, request_depth=64,
+                   mem_burst=4, mem_pending=2, band_lines=12)
+RANDOM_MEMORY = MemoryTiming(wait=60, latency=3, spread=7, gap=40, seed=5)
+
+
+@pytest.fixture(scope="module")
+def volume(camera):
+    return extract_pfv(camera[200:240, 150:174], learned_dictionary(SMALL), SMALL)
+
+
+def _rects(rng, n, shape=(40, 24), side=13):
+    r0, c0 = rng.integers(0, shape[0], n), rng.integers(0, shape[1], n)
+    r1 = np.minimum(shape[0] - 1, r0 + rng.integers(0, side, n))
+    c1 = np.minimum(shape[1] - 1, c0 + rng.integers(0, side, n))
+    return np.stack([r0, c0, r1, c1], 1)
+
+
+WINDOWS = np.array([[r, c, r + 11, c + 11] for r in range(0, 29, 4) for c in range(0, 13, 6)])
+BAD = np.array([[0, 0, 40, 3], [5, 5, 4, 9], [3, 3, 3, 2], [0, 0, 13, 3], [39, 0, 39, 30]])
+
+
+def _run(params, frames, groups, timing=RANDOM_MEMORY, simulator="amaranth", **kw):
+    case = band_case(params, frames, groups, **kw)
+    result = run_case(case, BandPoolerBench(params, tag=unsigned(8), timing=timing), simulator)
+    assert_matches(case, result)          # FVs, codes, tags; no Avalon rule broken; all groups done
+    return case, result
+
+
+def test_frames_and_groups_under_random_memory_timing(volume):
+    """Five frames (two malformed), each with its group, requests meeting frames
+    still coming in, buffers reused only once their group is done."""
+    rng = np.random.default_rng(1)
+    groups = [np.concatenate([_rects(rng, 10), BAD]), WINDOWS, _rects(rng, 6, (30, 24)),
+              [[0, 0, 3, 3], [10, 2, 14, 9]], _rects(rng, 3)]
+    frames = [volume, volume[::-1].copy(), (volume, 24 * 30 + 5), volume[:, ::-1].copy(),
+              (volume, 3)]
+    assert set(check_requests(groups[0], (40, 24), SMALL).tolist()) == {0, 1, 2, 3}
+    _run(SMALL, frames, groups, idle=0.2, backpressure=0.3, seed=2)
+
+
+@pytest.mark.parametrize("band_lines", [12, 14, 21, 40])
+def test_band_lines(volume, band_lines):
+    """Any R from the tallest request to the frame height; requests in any order."""
+    p = SMALL.replace(band_lines=band_lines)
+    rng = np.random.default_rng(band_lines)
+    _run(p, [volume, volume.copy()], [WINDOWS, _rects(rng, 16)], backpressure=0.2,
+         seed=band_lines)
+
+
+@pytest.mark.parametrize("burst, pending", [(1, 1), (3, 1), (24, 2), (32, 8)])
+def test_burst_and_pending(volume, burst, pending):
+    p = SMALL.replace(mem_burst=burst, mem_pending=pending)
+    _run(p, [volume], [np.concatenate([WINDOWS[::3], BAD[:2]])], idle=0.1, seed=burst)
+
+
+@pytest.mark.parametrize("band_lines, burst, pending, latency, order", [
+    (12, 4, 2, 3, "windows"),     # every band move waits for 4 lines
+    (14, 4, 1, 9, "windows"),     # 2 lines prefetched; one burst in flight: latency-bound
+    (16, 8, 3, 5, "windows"),     # the band runs ahead: no wait at all
+    (12, 4, 2, 3, "sorted"),
+    (20, 8, 3, 7, "random"),      # rebases: the band goes back up
+])
+def test_cycle_model(volume, band_lines, burst, pending, latency, order):
+    """Result cycles equal model.store.band_schedule for a wait-free memory."""
+    p = SMALL.replace(band_lines=band_lines, mem_burst=burst, mem_pending=pending)
+    rects = WINDOWS if order == "windows" else _rects(np.random.default_rng(band_lines), 30)
+    if order == "sorted":
+        rects = rects[np.argsort(rects[:, 0], kind="stable")]
+    rects = np.concatenate([[[0, 0, 3, 3]], rects])            # starts inside the full band
+    case = band_case(p, [volume], [rects])
+    case.config.lanes = False                                   # the frame first, then the requests
+    result = run_case(case, BandPoolerBench(p, tag=unsigned(8), timing=MemoryTiming(
+        latency=latency)), "amaranth")
+    assert_matches(case, result)
+    out = result.output_cycles["o"]
+    model = band_schedule(rects, p, (40, 24), latency=latency,
+                          start=out[0] - request_cycles(rects[0], p))
+    assert out == model
+    if band_lines == 16:       # a slide of 4 lines is prefetched: requests back to back
+        assert [b - a for a, b in zip(out, out[1:])] == [request_cycles(r, p) for r in rects[1:]]
+
+
+def test_next_frame_waits_for_its_buffer(volume):
+    """Frame 2 overwrites frame 0's buffer only after group 0 is done: with
+    group 0 held back, frame 2's first item waits for it."""
+    case = band_case(SMALL, [volume] * 3, [WINDOWS[:2], WINDOWS[:1], WINDOWS[:1]])
+    late = 6000
+    case.config.inputs = [(item[0], item[1], late) if item[0] == "i" else item
+                          for item in case.config.inputs]
+    result = run_case(case, BandPoolerBench(SMALL, tag=unsigned(8)), "amaranth")
+    assert_matches(case, result)
+    frame2_first = result.input_cycles[2 * volume.shape[0] * volume.shape[1]]
+    group0_done = result.output_cycles["o"][1]
+    assert late < group0_done <= frame2_first     # held until its buffer was read
+
+
+@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
+def test_verilog_at_k_100(camera, dictionary, simulator):
+    p = CoreParams(max_width=40, max_height=32, max_quadrant=8, request_depth=32, mem_burst=8,
+                   mem_pending=4, band_lines=16)
+    volume = extract_pfv(camera[300:332, 100:140], dictionary, p)
+    rng = np.random.default_rng(7)
+    groups = [np.concatenate([_rects(rng, 6, (32, 40), 17), [[0, 0, 15, 15], [2, 2, 1, 5]]]),
+              [[r, c, r + 15, c + 15] for r in range(0, 17, 8) for c in range(0, 25, 8)]]
+    _run(p, [volume, volume[::-1].copy()], groups, simulator=simulator, idle=0.2,
+         backpressure=0.2, seed=8)
