@@ -1,0 +1,347 @@
+"""Avalon-MM control/status slave: the register map of brfcore.registers in hardware.
+
+The slave decodes the word address of `bus` against `RegisterMap(params)`
+(docs/registers.md) and
+
+- holds the RW registers and drives `control` from them; COMMAND.SOFT_RESET
+  gives `control.soft_reset` high for exactly one cycle, the cycle after the
+  write is taken;
+- reads the ID block as constants of the map, and status from `video` (the
+  FeatureExtractor's counters, connected as they are) and `status` (strobes
+  and levels of the rest of the core); it counts request errors and overflow
+  strobes and keeps the W1C error flags (a strobe wins over a clear in the
+  same cycle; a change of `video.errors` sets ERROR_FLAGS.VIDEO, except in
+  the cycle after a soft reset, when the core's counters restart);
+- turns writes into load streams: a DICT window word into `dictionary`
+  (field_load_layout: the last word of a field loads it, lower words of a
+  field wider than 32 bits are staged), DICT_COMMIT into a repeat of the last
+  field written with `commit` set (nothing if no field was written since the
+  last commit); CLASS_COEF, CLASS_BIAS, CLASS_ROWS into `classes`
+  (class_load_layout: COEF, BIAS, ROWS); REQUEST_PUSH into `requests`
+  (region_request_layout, a TAG_BITS tag);
+- holds one result of `results` (region_result_layout) for the CPU:
+  RESULT_META, the RESULT_FV and RESULT_LIKELIHOOD windows, RESULT_POP.
+
+Each load stream has one output register: a write that feeds it is taken at
+once when the register is empty (or being taken), and otherwise waits with
+`waitrequest` high until it is; no write is ever dropped. Reads never wait.
+
+Latency: `read_latency` = 1: readdata and readdatavalid are registered and
+valid the cycle after the cycle in which `read` is high (pipelined reads, one
+per cycle). A write takes effect on the edge that ends its cycle without
+waitrequest; a load leaves on its stream the cycle after.
+
+byteenable masks the bits of RW, W1C and PULSE registers; window writes take
+the whole word. A soft reset clears the counters and flags, drops a request
+not yet taken and the held result; the RW registers and pending dictionary or
+class loads stay.
+
+Legal: every CoreParams (entries of at most 64 bits, which CoreParams
+guarantees: T <= 64, bias_bits <= 40, likelihoods of 2 words at most).
+"""
+
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value, signed, unsigned
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from ..registers import Access, Register, RegisterMap, TAG_BITS
+from .classifier import ClassLoadKind, class_load_layout
+from .distance import field_load_layout
+from .layouts import video_status_signature
+from .region_classifier import region_request_layout, region_result_layout
+
+__all__ = ["ControlStatus", "avalon_mm_signature", "control_signature",
+           "core_status_signature", "TAG"]
+
+TAG = unsigned(TAG_BITS)
+
+
+def avalon_mm_signature(address_bits):
+    """An Avalon-MM interface as its master drives it (pipelined reads with
+    readdatavalid, waitrequest, 32-bit data, word address)."""
+    return wiring.Signature({
+        "address": Out(address_bits),
+        "read": Out(1),
+        "write": Out(1),
+        "writedata": Out(32),
+        "byteenable": Out(4, init=0b1111),
+        "readdata": In(32),
+        "readdatavalid": In(1),
+        "waitrequest": In(1),
+    })
+
+
+def control_signature(params):
+    """What the registers drive into the core."""
+    return wiring.Signature({
+        "enable": Out(1),                                   # CONTROL.ENABLE
+        "frame_size_fixed": Out(1),                         # CONTROL.FRAME_SIZE_FIXED
+        "frame_width": Out(range(params.max_width + 1)),    # FRAME_SIZE.WIDTH
+        "frame_height": Out(range(params.max_height + 1)),  # FRAME_SIZE.HEIGHT
+        "soft_reset": Out(1),                               # one cycle per COMMAND.SOFT_RESET
+    })
+
+
+def core_status_signature(params):
+    """What the core reports besides the video counters, as the core drives it."""
+    return wiring.Signature({
+        "busy": Out(1),                                     # STATUS.BUSY
+        "request_error": Out(1),    # strobe: a result left with an error code
+        "overflow": Out(1),         # strobe: data was lost
+        "request_level": Out(range(params.request_depth + 1)),   # requests in the FIFO
+    })
+
+
+def _any(values):
+    return Cat(*values).any() if values else Const(0)
+
+
+def _pack(register, values):
+    """The 32-bit read value of `register` from {field: value}."""
+    names = {f.name for f in register.fields}
+    if set(values) != names:
+        raise ValueError(f"{register.name}: the slave gives fields {sorted(values)}, the "
+                         f"map has {sorted(names)}")
+    word = Const(0, 32)
+    for f in register.fields:
+        word = word | (Value.cast(values[f.name]).as_unsigned()[:f.width] << f.lsb)
+    return word[:32]
+
+
+class ControlStatus(wiring.Component):
+    """The control/status slave of the core (see the module docstring).
+
+    Members
+    -------
+    bus : In(avalon_mm_signature(RegisterMap(params).address_bits))
+        The Avalon-MM slave port (word address).
+    control : Out(control_signature(params))
+    video : In(video_status_signature(params))
+        FeatureExtractor.status.
+    status : In(core_status_signature(params))
+    dictionary : Out(stream.Signature(field_load_layout(params)))
+        To FeatureExtractor.load.
+    classes : Out(stream.Signature(class_load_layout(params)))
+        To Classifier.load (RegionClassifier.load).
+    requests : Out(stream.Signature(region_request_layout(params, TAG)))
+        To RegionClassifier.i (a request port that also takes DMA requests
+        needs an arbiter in front).
+    results : In(stream.Signature(region_result_layout(params, TAG)))
+        From RegionClassifier.o; taken one at a time into the held result.
+    """
+
+    read_latency = 1
+
+    def __init__(self, params):
+        self.params = params
+        self.map = RegisterMap(params)
+        super().__init__({
+            "bus": In(avalon_mm_signature(self.map.address_bits)),
+            "control": Out(control_signature(params)),
+            "video": In(video_status_signature(params)),
+            "status": In(core_status_signature(params)),
+            "dictionary": Out(stream.Signature(field_load_layout(params))),
+            "classes": Out(stream.Signature(class_load_layout(params))),
+            "requests": Out(stream.Signature(region_request_layout(params, TAG))),
+            "results": In(stream.Signature(region_result_layout(params, TAG))),
+        })
+
+    # -- address decoding ----------------------------------------------------------
+    def _hit(self, name):
+        entry, address = self.map[name], self.bus.address
+        if isinstance(entry, Register):
+            return address == entry.offset // 4
+        low = (entry.size // 4).bit_length() - 1
+        return address[low:] == (entry.offset // 4) >> low
+
+    def _pattern(self, name):
+        """The Switch pattern (MSB first) of a register or window."""
+        entry, width = self.map[name], self.map.address_bits
+        if isinstance(entry, Register):
+            return entry.offset // 4
+        low = (entry.size // 4).bit_length() - 1
+        return format((entry.offset // 4) >> low, f"0{width - low}b") + "-" * low
+
+    def _index(self, window, dim):
+        """The address bits of index `dim` of a window."""
+        d = next(d for d in self.map.window(window).dims if d.name == dim)
+        low = d.stride.bit_length() - 1
+        return self.bus.address[low:low + d.bits] if d.bits else Const(0, 1)
+
+    def _word(self, window):
+        return self.bus.address[:self.map.window(window).word_bits]
+
+    def _entry(self, m, window, hit):
+        """(the write that completes an entry, the entry's bits): words below the
+        last are staged."""
+        w, data = self.map.window(window), self.bus.writedata
+        if w.words == 1:
+            return hit, data[:w.bits]
+        stage = Signal(32, name=f"{window.lower()}_stage")
+        with m.If(hit & (self._word(window) < w.words - 1)):
+            m.d.sync += stage.eq(data)
+        return hit & (self._word(window) == w.words - 1), Cat(stage, data)[:w.bits]
+
+    def elaborate(self, platform):
+        m = Module()
+        p, rmap, bus = self.params, self.map, self.bus
+        byte_mask = Cat(b.replicate(8) for b in bus.byteenable)
+        masked = bus.writedata & byte_mask
+        accepted = bus.write & ~bus.waitrequest
+
+        def written(name):
+            return accepted & self._hit(name)
+
+        def bit(register, field):
+            return masked[rmap.shift(register, field)]
+
+        # -- RW registers ---------------------------------------------------------
+        stores = {}
+        for reg in rmap.registers:
+            if reg.access == Access.RW:
+                store = stores[reg.name] = Signal(32, init=reg.reset, name=reg.name.lower())
+                with m.If(written(reg.name)):
+                    m.d.sync += store.eq(((store & ~byte_mask) | masked) & reg.mask)
+
+        def field(register, name):
+            f = rmap.field(register, name)
+            return stores[register][f.lsb:f.lsb + f.width]
+
+        soft_reset = self.control.soft_reset
+        m.d.sync += soft_reset.eq(written("COMMAND") & bit("COMMAND", "SOFT_RESET"))
+        m.d.comb += [
+            self.control.enable.eq(field("CONTROL", "ENABLE")),
+            self.control.frame_size_fixed.eq(field("CONTROL", "FRAME_SIZE_FIXED")),
+            self.control.frame_width.eq(field("FRAME_SIZE", "WIDTH")),
+            self.control.frame_height.eq(field("FRAME_SIZE", "HEIGHT")),
+        ]
+
+        # -- load streams: one output register each; a write waits while it is full
+        waits = []
+
+        def load_register(s, wants):
+            free = ~s.valid | s.ready
+            want = bus.write & _any(wants)
+            with m.If(want & free):
+                m.d.sync += s.valid.eq(1)
+            with m.Elif(s.ready):
+                m.d.sync += s.valid.eq(0)
+            waits.append(want & ~free)
+            return free
+
+        d_out = self.dictionary.payload
+        field_want, field_bits = self._entry(m, "DICT", bus.write & self._hit("DICT"))
+        dirty = Signal()                  # a field was written since the last commit
+        commit_want = bus.write & self._hit("DICT_COMMIT") & bit("DICT_COMMIT", "COMMIT") & dirty
+        d_free = load_register(self.dictionary, [field_want, commit_want])
+        with m.If(field_want & d_free):
+            m.d.sync += [d_out.index.eq(self._index("DICT", "field")), d_out.field.eq(field_bits),
+                         d_out.commit.eq(0), dirty.eq(1)]
+        with m.If(commit_want & d_free):
+            m.d.sync += [d_out.commit.eq(1), dirty.eq(0)]
+
+        c_out = self.classes.payload
+        coef_want = bus.write & self._hit("CLASS_COEF")
+        bias_want, bias_bits = self._entry(m, "CLASS_BIAS", bus.write & self._hit("CLASS_BIAS"))
+        rows_want = bus.write & self._hit("CLASS_ROWS")
+        c_free = load_register(self.classes, [coef_want, bias_want, rows_want])
+        with m.If(coef_want & c_free):
+            m.d.sync += [c_out.kind.eq(ClassLoadKind.COEF),
+                         c_out.row.eq(self._index("CLASS_COEF", "row")),
+                         c_out.index.eq(self._index("CLASS_COEF", "index")),
+                         c_out.value.eq(bus.writedata[:p.coef_bits].as_signed())]
+        with m.If(bias_want & c_free):
+            m.d.sync += [c_out.kind.eq(ClassLoadKind.BIAS),
+                         c_out.row.eq(self._index("CLASS_BIAS", "row")), c_out.index.eq(0),
+                         c_out.value.eq(bias_bits.as_signed())]
+        with m.If(rows_want & c_free):
+            rows = rmap.field("CLASS_ROWS", "ROWS")
+            m.d.sync += [c_out.kind.eq(ClassLoadKind.ROWS), c_out.row.eq(0), c_out.index.eq(0),
+                         c_out.value.eq(bus.writedata[rows.lsb:rows.lsb + rows.width])]
+
+        r_out = self.requests.payload
+        push_want = bus.write & self._hit("REQUEST_PUSH") & bit("REQUEST_PUSH", "PUSH")
+        r_free = load_register(self.requests, [push_want])
+        with m.If(push_want & r_free):
+            m.d.sync += [r_out.r0.eq(field("REQUEST_START", "ROW")),
+                         r_out.c0.eq(field("REQUEST_START", "COL")),
+                         r_out.r1.eq(field("REQUEST_END", "ROW")),
+                         r_out.c1.eq(field("REQUEST_END", "COL")),
+                         r_out.tag.tag.eq(field("REQUEST_TAG", "TAG")),
+                         r_out.tag.want_fv.eq(field("REQUEST_TAG", "WANT_FV"))]
+        m.d.comb += bus.waitrequest.eq(_any(waits))
+
+        # -- the held result ------------------------------------------------------
+        held = Signal(region_result_layout(p, TAG))
+        held_valid = Signal()
+        m.d.comb += self.results.ready.eq(~held_valid)
+        with m.If(self.results.valid & ~held_valid):
+            m.d.sync += [held.eq(self.results.payload), held_valid.eq(1)]
+        with m.If(written("RESULT_POP") & bit("RESULT_POP", "POP")):
+            m.d.sync += held_valid.eq(0)
+
+        # -- counters and flags ---------------------------------------------------
+        request_errors = Signal(32)
+        overflows = Signal(32)
+        flags = Signal(3)
+        previous_errors = Signal.like(self.video.errors)
+        settling = Signal()               # the cycle after a soft reset: counters restart
+        m.d.sync += [previous_errors.eq(self.video.errors), settling.eq(soft_reset),
+                     request_errors.eq(request_errors + self.status.request_error),
+                     overflows.eq(overflows + self.status.overflow)]
+        video_error = (self.video.errors != previous_errors) & ~settling
+        raised = Cat(video_error, self.status.request_error, self.status.overflow)
+        cleared = Mux(written("ERROR_FLAGS"), masked[:3], 0)
+        m.d.sync += flags.eq((flags & ~cleared) | raised)
+
+        with m.If(soft_reset):            # last: wins over everything above
+            m.d.sync += [request_errors.eq(0), overflows.eq(0), flags.eq(0),
+                         held_valid.eq(0), self.requests.valid.eq(0)]
+
+        # -- reads ----------------------------------------------------------------
+        fv_index = self._index("RESULT_FV", "index")
+        lk_row = self._index("RESULT_LIKELIHOOD", "row")
+        lk_window = rmap.window("RESULT_LIKELIHOOD")
+        likelihood = Signal(signed(32 * lk_window.words))
+        m.d.comb += likelihood.eq(Mux(lk_row < p.num_classes, held.likelihoods[lk_row], 0))
+        sources = {
+            "STATUS": {"BUSY": self.status.busy, "IN_FRAME": self.video.in_frame,
+                       "DICT_READY": ~self.dictionary.valid,
+                       "CLASS_READY": ~self.classes.valid,
+                       "REQUEST_READY": ~self.requests.valid, "RESULT_VALID": held_valid},
+            "ERROR_FLAGS": {"VIDEO": flags[0], "REQUEST": flags[1], "OVERFLOW": flags[2]},
+            "LAST_VIDEO_ERROR": {"CODE": self.video.last_error},
+            "FRAME_COUNT": {"VALUE": self.video.frames},
+            "VIDEO_ERROR_COUNT": {"VALUE": self.video.errors},
+            "REQUEST_ERROR_COUNT": {"VALUE": request_errors},
+            "OVERFLOW_COUNT": {"VALUE": overflows},
+            "REQUEST_LEVEL": {"VALUE": self.status.request_level},
+            "RESULT_META": {"VALID": held_valid, "WANT_FV": held.want_fv,
+                            "ERROR": held.tag.error, "LABEL": held.label, "TAG": held.tag.tag},
+        }
+        m.d.sync += bus.readdatavalid.eq(bus.read)
+        with m.If(bus.read):
+            with m.Switch(bus.address):
+                for reg in rmap.registers:
+                    with m.Case(self._pattern(reg.name)):
+                        if reg.access == Access.RW:
+                            value = stores[reg.name]
+                        elif reg.access in (Access.WO, Access.PULSE):
+                            value = Const(0, 32)
+                        elif reg.name.startswith("ID_"):
+                            value = Const(reg.reset, 32)
+                        else:
+                            value = _pack(reg, sources.pop(reg.name))
+                        m.d.sync += bus.readdata.eq(value)
+                with m.Case(self._pattern("RESULT_FV")):
+                    m.d.sync += bus.readdata.eq(
+                        Mux(fv_index < p.feature_len, held.fv[fv_index], 0))
+                with m.Case(self._pattern("RESULT_LIKELIHOOD")):
+                    m.d.sync += bus.readdata.eq(
+                        likelihood.word_select(self._word("RESULT_LIKELIHOOD"), 32)
+                        if lk_window.words > 1 else likelihood)
+                with m.Default():
+                    m.d.sync += bus.readdata.eq(0)
+        if sources:
+            raise ValueError(f"read sources for registers not in the map: {sorted(sources)}")
+        return m
