@@ -4,16 +4,21 @@ bus transactions and random backpressure on its streams."""
 
 import random
 
+import numpy as np
 import pytest
-from amaranth.hdl import Value
-from amaranth.lib import data
+from amaranth.hdl import Elaboratable, Module, Value
+from amaranth.lib import data, wiring
 from amaranth.sim import Simulator
 
 from brfcore import CoreParams
 from brfcore.hdl.classifier import ClassLoadKind, class_load_layout
 from brfcore.hdl.csr import TAG, ControlStatus
 from brfcore.hdl.distance import field_load_layout
-from brfcore.hdl.region_classifier import region_request_layout, region_result_layout
+from brfcore.hdl.extractor import FeatureExtractor
+from brfcore.hdl.region_classifier import (RegionClassifier, region_request_layout,
+                                           region_result_layout)
+from brfcore.model import QuantizedClassifier
+from brfcore.model.pool import check_requests, pool_features
 from brfcore.registers import Access, RegisterMap
 
 # small and uneven: K = 6 leaves gaps in the power-of-two windows (G = 24 of 32)
@@ -32,9 +37,10 @@ class Bench:
     """The slave with a bus master, a sink on each load stream (random ready,
     stream rules checked), a result source (random idle) and a read monitor."""
 
-    def __init__(self, params, *, seed=0, idle=0.3, ready=0.6, results=(), result_idle=0.5):
-        self.params = params
-        self.dut = ControlStatus(params)
+    def __init__(self, params, *, seed=0, idle=0.3, ready=0.6, results=(), result_idle=0.5,
+                 top=None, sinks=STREAMS):
+        self.params, self.top, self.sinks = params, top, sinks
+        self.dut = ControlStatus(params) if top is None else top.csr
         self.map = self.dut.map
         self.rng = random.Random(seed)
         self.idle, self.result_idle = idle, result_idle
@@ -51,11 +57,12 @@ class Bench:
         self.stalled[name] = cycles
 
     def run(self, scenario):
-        sim = Simulator(self.dut)
+        sim = Simulator(self.dut if self.top is None else self.top)
         sim.add_clock(1e-8)
-        for name in STREAMS:
+        for name in self.sinks:
             sim.add_testbench(self._sink(name), background=True)
-        sim.add_testbench(self._source, background=True)
+        if self.results:
+            sim.add_testbench(self._source, background=True)
         sim.add_testbench(self._monitor, background=True)
 
         async def main(ctx):
@@ -469,3 +476,80 @@ def test_soft_reset_drops_the_held_result_and_a_pending_request():
         b.stall("requests", 0)
     bench = Bench(SMALL, seed=13, results=results).run(scenario)
     assert bench.got["requests"] == []
+
+
+# -- wired to the real blocks: a CPU without DMA, against the golden model -----------------------
+
+class _CoreSlice(Elaboratable):
+    """The slave connected as the core top level would connect it."""
+
+    def __init__(self, params, memory, size):
+        self.csr = ControlStatus(params)
+        self.extract = FeatureExtractor(params)
+        self.regions = RegionClassifier(params, tag=TAG, macs=8, init=memory, size=size)
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.csr, m.submodules.extract = self.csr, self.extract
+        m.submodules.regions = self.regions
+        wiring.connect(m, self.csr.dictionary, self.extract.load)
+        wiring.connect(m, self.extract.status, self.csr.video)
+        wiring.connect(m, self.extract.o, self.regions.pfv)
+        wiring.connect(m, self.csr.classes, self.regions.load)
+        wiring.connect(m, self.csr.requests, self.regions.i)
+        wiring.connect(m, self.regions.o, self.csr.results)
+        return m
+
+
+def test_classify_requests_through_the_registers():
+    p, (h, w) = SMALL, (12, 20)
+    rng = np.random.default_rng(14)
+    volume = (rng.integers(0, 1 << p.num_fields, (h, w, 1)) & 0xFF).astype(np.uint8)
+    memory = [0] * (p.max_width * p.max_height)
+    for r in range(h):
+        for c in range(w):
+            memory[r * p.max_width + c] = int(volume[r, c, 0])
+    coefs = rng.integers(*p.coef_range, (p.num_classes, p.feature_len), endpoint=True)
+    bias = rng.integers(*p.bias_range, p.num_classes, endpoint=True)
+    rows = 2                                                # R < J: row 2 reads 0
+    rects = [[0, 0, 11, 15], [3, 4, 9, 15], [5, 5, 5, 5], [2, 7, 11, 8],
+                      [0, 0, 0, 0], [1, 1, h, 3], [6, 6, 2, 9], [0, 4, 11, 19], [4, 2, 7, 19]]
+    codes = check_requests(rects, (h, w), p)
+    fvs = np.zeros((len(rects), p.feature_len), np.int64)
+    fvs[codes == 0] = pool_features(volume, [r for r, e in zip(rects, codes) if e == 0], p)
+    golden = QuantizedClassifier(coefs[:rows], bias[:rows], np.arange(rows))
+    likelihoods, labels = golden.likelihoods(fvs), golden.labels(fvs)
+    codes = codes.tolist()
+    assert codes == [0, 0, 0, 0, 0, 1, 2, 0, 3]                 # one of each error
+
+    async def scenario(b):
+        rmap = b.map
+        coef_w, bias_w = rmap.window("CLASS_COEF"), rmap.window("CLASS_BIAS")
+        for j in range(p.num_classes):
+            for g in range(p.feature_len):
+                await b.write(coef_w.address(j, g), int(coefs[j, g]) & 0xFFFFFFFF)
+            await b.write(bias_w.address(j), int(bias[j]) & 0xFFFFFFFF)
+        await b.write("CLASS_ROWS", rows)
+        for n, (r0, c0, r1, c1) in enumerate(rects):
+            await b.write("REQUEST_START", rmap.encode("REQUEST_START", ROW=r0, COL=c0))
+            await b.write("REQUEST_END", rmap.encode("REQUEST_END", ROW=r1, COL=c1))
+            await b.write("REQUEST_TAG", rmap.encode("REQUEST_TAG", TAG=100 + n, WANT_FV=n % 2))
+            await b.write("REQUEST_PUSH", 1)
+        for n in range(len(rects)):
+            for _ in range(500):
+                meta = rmap.decode("RESULT_META", await b.read("RESULT_META"))
+                if meta["VALID"]:
+                    break
+            else:
+                raise AssertionError(f"no result for request {n}")
+            assert meta == {"VALID": 1, "WANT_FV": n % 2, "ERROR": codes[n],
+                            "LABEL": int(labels[n]), "TAG": 100 + n}, f"request {n}"
+            fv = [await b.read(rmap.window("RESULT_FV").address(g))
+                  for g in range(p.feature_len)]
+            assert fv == fvs[n].tolist(), f"FV of request {n}"
+            cl = [_signed(await b.read(rmap.window("RESULT_LIKELIHOOD").address(j)), 32)
+                  for j in range(p.num_classes)]
+            assert cl == likelihoods[n].tolist() + [0] * (p.num_classes - rows), f"CL {n}"
+            await b.write("RESULT_POP", 1)
+        assert await b.read("FRAME_COUNT") == 0 and await b.read("ERROR_FLAGS") == 0
+    Bench(p, seed=15, top=_CoreSlice(p, memory, (w, h)), sinks=()).run(scenario)
