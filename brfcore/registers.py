@@ -235,8 +235,9 @@ def _registers(p):
              ("FRAME_SIZE_FIXED", 1, 1, 0, "0: the frame size comes from the stream; "
               "1: frames must be FRAME_SIZE")),
         _reg("COMMAND", 0x044, Access.PULSE, "One-shot commands",
-             ("SOFT_RESET", 0, 1, 0, "resets the datapath for one cycle, clears the counters "
-              "and flags, drops a pending request and the held result; keeps the registers")),
+             ("SOFT_RESET", 0, 1, 0, "resets the datapath for one cycle (dropping its results), "
+              "clears the counters and flags and a request not yet taken; keeps the "
+              "registers")),
         _reg("FRAME_SIZE", 0x048, Access.RW, "Frame size used when CONTROL.FRAME_SIZE_FIXED",
              ("WIDTH", 0, w_bits, p.max_width, "pixels per line"),
              ("HEIGHT", 16, h_bits, p.max_height, "lines per frame")),
@@ -249,7 +250,7 @@ def _registers(p):
              ("DICT_READY", 2, 1, 1, "a dictionary write or commit is taken without waiting"),
              ("CLASS_READY", 3, 1, 1, "a class matrix write is taken without waiting"),
              ("REQUEST_READY", 4, 1, 1, "REQUEST_PUSH is taken without waiting"),
-             ("RESULT_VALID", 5, 1, 0, "a result is held (as RESULT_META.VALID)")),
+             ("RESULT_VALID", 5, 1, 0, "a result is held (RESULT_META.VALID)")),
         _reg("ERROR_FLAGS", 0x054, Access.W1C, "Sticky error flags",
              ("VIDEO", 0, 1, 0, "a malformed frame or stray pixels (docs/spec.md section 8)"),
              ("REQUEST", 1, 1, 0, "a request was answered with an error code"),
@@ -291,7 +292,8 @@ def _registers(p):
              ("LABEL", 8, p.label_bits, 0, "the smallest j with the largest likelihood"),
              ("TAG", 16, TAG_BITS, 0, "its request's tag")),
         _reg("RESULT_POP", 0x094, Access.PULSE, "Result release",
-             ("POP", 0, 1, 0, "releases the held result; the next one is held after it")),
+             ("POP", 0, 1, 0, "takes the held result from the result stream; the next one "
+              "is held from the next cycle on")),
     ]
 
 

@@ -19,8 +19,10 @@ The slave decodes the word address of `bus` against `RegisterMap(params)`
   last commit); CLASS_COEF, CLASS_BIAS, CLASS_ROWS into `classes`
   (class_load_layout: COEF, BIAS, ROWS); REQUEST_PUSH into `requests`
   (region_request_layout, a TAG_BITS tag);
-- holds one result of `results` (region_result_layout) for the CPU:
-  RESULT_META, the RESULT_FV and RESULT_LIKELIHOOD windows, RESULT_POP.
+- shows the CPU the current item of `results` (region_result_layout) where
+  it is, without a copy (the stream keeps it stable until ready): RESULT_META,
+  the RESULT_FV and RESULT_LIKELIHOOD windows; RESULT_POP gives `ready` for
+  one cycle, which takes it.
 
 Each load stream has one output register: a write that feeds it is taken at
 once when the register is empty (or being taken), and otherwise waits with
@@ -32,9 +34,9 @@ per cycle). A write takes effect on the edge that ends its cycle without
 waitrequest; a load leaves on its stream the cycle after.
 
 byteenable masks the bits of RW, W1C and PULSE registers; window writes take
-the whole word. A soft reset clears the counters and flags, drops a request
-not yet taken and the held result; the RW registers and pending dictionary or
-class loads stay.
+the whole word. A soft reset clears the counters and flags and drops a
+request not yet taken (the datapath, reset with it, drops the held result);
+the RW registers and pending dictionary or class loads stay.
 
 Legal: every CoreParams (entries of at most 64 bits, which CoreParams
 guarantees: T <= 64, bias_bits <= 40, likelihoods of 2 words at most).
@@ -127,7 +129,8 @@ class ControlStatus(wiring.Component):
         To RegionClassifier.i (a request port that also takes DMA requests
         needs an arbiter in front).
     results : In(stream.Signature(region_result_layout(params, TAG)))
-        From RegionClassifier.o; taken one at a time into the held result.
+        From RegionClassifier.o; its current item is the held result; `ready`
+        is high in the cycle a RESULT_POP write is taken, only.
     """
 
     read_latency = 1
@@ -271,14 +274,10 @@ class ControlStatus(wiring.Component):
                          r_out.tag.want_fv.eq(field("REQUEST_TAG", "WANT_FV"))]
         m.d.comb += bus.waitrequest.eq(_any(waits))
 
-        # -- the held result ------------------------------------------------------
-        held = Signal(region_result_layout(p, TAG))
-        held_valid = Signal()
-        m.d.comb += self.results.ready.eq(~held_valid)
-        with m.If(self.results.valid & ~held_valid):
-            m.d.sync += [held.eq(self.results.payload), held_valid.eq(1)]
-        with m.If(written("RESULT_POP") & bit("RESULT_POP", "POP")):
-            m.d.sync += held_valid.eq(0)
+        # -- the held result: the result stream's current item, read in place (the
+        # stream keeps it stable until ready); RESULT_POP takes it ---------------------
+        held, held_valid = self.results.payload, self.results.valid
+        m.d.comb += self.results.ready.eq(written("RESULT_POP") & bit("RESULT_POP", "POP"))
 
         # -- counters and flags ---------------------------------------------------
         request_errors = Signal(32)
@@ -296,7 +295,7 @@ class ControlStatus(wiring.Component):
 
         with m.If(soft_reset):            # last: wins over everything above
             m.d.sync += [request_errors.eq(0), overflows.eq(0), flags.eq(0),
-                         held_valid.eq(0), self.requests.valid.eq(0)]
+                         self.requests.valid.eq(0)]
 
         # -- reads ----------------------------------------------------------------
         fv_index = self._index("RESULT_FV", "index")

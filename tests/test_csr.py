@@ -460,21 +460,16 @@ def test_result_window(params):
     Bench(params, seed=11, results=results).run(scenario)
 
 
-def test_soft_reset_drops_the_held_result_and_a_pending_request():
-    layout = region_result_layout(SMALL, TAG)
-    results = [random.Random(12).getrandbits(layout.size)]
-
+def test_soft_reset_drops_a_pending_request():
     async def scenario(b):
         b.stall("requests", 10_000)
         await b.write("REQUEST_PUSH", 1)
-        while not await b.read_field("RESULT_META", "VALID"):
-            pass
         await b.write("COMMAND", 1)
         await b.ctx.tick().repeat(2)
-        assert await b.read_field("RESULT_META", "VALID") == 0
         assert b.ctx.get(b.dut.requests.valid) == 0
+        assert await b.read_field("STATUS", "REQUEST_READY") == 1
         b.stall("requests", 0)
-    bench = Bench(SMALL, seed=13, results=results).run(scenario)
+    bench = Bench(SMALL, seed=13).run(scenario)
     assert bench.got["requests"] == []
 
 
