@@ -232,13 +232,14 @@ def _registers(p):
         # -- control ------------------------------------------------------------
         _reg("CONTROL", 0x040, Access.RW, "Core control",
              ("ENABLE", 0, 1, 0, "1: the core takes video (start); 0: it holds the input"),
-             ("FRAME_SIZE_FIXED", 1, 1, 0, "0: the frame size comes from the stream; "
-              "1: frames must be FRAME_SIZE")),
+             ("FRAME_SIZE_FIXED", 1, 1, 0, "0: the frame size comes from the video's "
+              "control packets; 1: from FRAME_SIZE even after a control packet")),
         _reg("COMMAND", 0x044, Access.PULSE, "One-shot commands",
              ("SOFT_RESET", 0, 1, 0, "resets the datapath for one cycle (dropping its results), "
               "clears the counters and flags and a request not yet taken; keeps the "
               "registers")),
-        _reg("FRAME_SIZE", 0x048, Access.RW, "Frame size used when CONTROL.FRAME_SIZE_FIXED",
+        _reg("FRAME_SIZE", 0x048, Access.RW, "Frame size of the video input: used while no "
+             "control packet came, and always with CONTROL.FRAME_SIZE_FIXED",
              ("WIDTH", 0, w_bits, p.max_width, "pixels per line"),
              ("HEIGHT", 16, h_bits, p.max_height, "lines per frame")),
         _reg("SCRATCH", 0x04C, Access.RW, "Free for software (bus test)",
@@ -254,7 +255,9 @@ def _registers(p):
         _reg("ERROR_FLAGS", 0x054, Access.W1C, "Sticky error flags",
              ("VIDEO", 0, 1, 0, "a malformed frame or stray pixels (docs/spec.md section 8)"),
              ("REQUEST", 1, 1, 0, "a request was answered with an error code"),
-             ("OVERFLOW", 2, 1, 0, "the datapath lost data (overflow)")),
+             ("OVERFLOW", 2, 1, 0, "an overflow: of the video input (VIDEO_OVERFLOW_COUNT) "
+              "or of the core (OVERFLOW_COUNT)"),
+             ("MISMATCH", 3, 1, 0, "a video packet whose length is not its frame size")),
         _reg("LAST_VIDEO_ERROR", 0x058, Access.RO, "Code of the latest video error",
              ("CODE", 0, 3, 0, "model.video.VideoError")),
         _reg("FRAME_COUNT", 0x05C, Access.RO, "Well-formed frames finished (wraps)",
@@ -263,7 +266,7 @@ def _registers(p):
              ("VALUE", 0, 16, 0)),
         _reg("REQUEST_ERROR_COUNT", 0x064, Access.RO, "Requests answered with an error (wraps)",
              ("VALUE", 0, 32, 0)),
-        _reg("OVERFLOW_COUNT", 0x068, Access.RO, "Overflow events (wraps)",
+        _reg("OVERFLOW_COUNT", 0x068, Access.RO, "Overflow events of the core (wraps)",
              ("VALUE", 0, 32, 0)),
         _reg("REQUEST_LEVEL", 0x06C, Access.RO, "Requests waiting in the request FIFO",
              ("VALUE", 0, _bits(p.request_depth), 0)),
@@ -284,6 +287,22 @@ def _registers(p):
         _reg("REQUEST_PUSH", 0x08C, Access.PULSE, "Request submission",
              ("PUSH", 0, 1, 0, "submits REQUEST_START, REQUEST_END, REQUEST_TAG; waits "
               "(waitrequest) while the previous push is not yet taken")),
+        # -- video input (hdl.video_input.VideoInput.status) --------------------
+        _reg("VIDEO_INPUT_SIZE", 0x0A0, Access.RO, "Size in the last complete control packet",
+             ("WIDTH", 0, 16, 0), ("HEIGHT", 16, 16, 0)),
+        _reg("VIDEO_INPUT_STATUS", 0x0A4, Access.RO, "Video input state",
+             ("CONTROL", 0, 1, 0, "a complete control packet came since reset"),
+             ("INTERLACE", 4, 4, 0, "interlacing nibble of the last control packet")),
+        _reg("VIDEO_OVERFLOW_COUNT", 0x0A8, Access.RO, "Pixel cycles with valid and not "
+             "ready (wraps)", ("VALUE", 0, 16, 0)),
+        _reg("VIDEO_MISMATCH_COUNT", 0x0AC, Access.RO, "Video packets whose length is not "
+             "X x H (wraps)", ("VALUE", 0, 16, 0)),
+        _reg("VIDEO_SKIPPED_COUNT", 0x0B0, Access.RO, "Packets of other types (wraps)",
+             ("VALUE", 0, 16, 0)),
+        # -- identification, continued: the PFV store ---------------------------
+        _id("ID_BAND_LINES", 0x0C0, p.band_lines, "R, PFV lines of the internal band RAM"),
+        _id("ID_MEM_BURST", 0x0C4, p.mem_burst, "words of an external-memory burst"),
+        _id("ID_MEM_PENDING", 0x0C8, p.mem_pending, "read bursts kept in flight"),
         # -- results ------------------------------------------------------------
         _reg("RESULT_META", 0x090, Access.RO, "The held result (fields valid while VALID)",
              ("VALID", 0, 1, 0, "a result is held"),

@@ -10,8 +10,9 @@ The slave decodes the word address of `bus` against `RegisterMap(params)`
   FeatureExtractor's counters, connected as they are) and `status` (strobes
   and levels of the rest of the core); it counts request errors and overflow
   strobes and keeps the W1C error flags (a strobe wins over a clear in the
-  same cycle; a change of `video.errors` sets ERROR_FLAGS.VIDEO, except in
-  the cycle after a soft reset, when the core's counters restart);
+  same cycle; a change of a counter of `video` or `video_input` sets its
+  flag, except in the cycle after a soft reset, when the core's counters
+  restart); `frame` drives VideoInput.frame;
 - turns writes into load streams: a DICT window word into `dictionary`
   (field_load_layout: the last word of a field loads it, lower words of a
   field wider than 32 bits are staged), DICT_COMMIT into a repeat of the last
@@ -51,6 +52,7 @@ from .classifier import ClassLoadKind, class_load_layout
 from .distance import field_load_layout
 from .layouts import video_status_signature
 from .region_classifier import region_request_layout, region_result_layout
+from .video_input import frame_size_signature, video_input_status_signature
 
 __all__ = ["ControlStatus", "avalon_mm_signature", "control_signature",
            "core_status_signature", "TAG"]
@@ -74,12 +76,9 @@ def avalon_mm_signature(address_bits):
 
 
 def control_signature(params):
-    """What the registers drive into the core."""
+    """What the registers drive into the core (the frame size: `frame`)."""
     return wiring.Signature({
         "enable": Out(1),                                   # CONTROL.ENABLE
-        "frame_size_fixed": Out(1),                         # CONTROL.FRAME_SIZE_FIXED
-        "frame_width": Out(range(params.max_width + 1)),    # FRAME_SIZE.WIDTH
-        "frame_height": Out(range(params.max_height + 1)),  # FRAME_SIZE.HEIGHT
         "soft_reset": Out(1),                               # one cycle per COMMAND.SOFT_RESET
     })
 
@@ -89,7 +88,7 @@ def core_status_signature(params):
     return wiring.Signature({
         "busy": Out(1),                                     # STATUS.BUSY
         "request_error": Out(1),    # strobe: a result left with an error code
-        "overflow": Out(1),         # strobe: data was lost
+        "overflow": Out(1),         # strobe: the core lost data
         "request_level": Out(range(params.request_depth + 1)),   # requests in the FIFO
     })
 
@@ -118,6 +117,10 @@ class ControlStatus(wiring.Component):
     bus : In(avalon_mm_signature(RegisterMap(params).address_bits))
         The Avalon-MM slave port (word address).
     control : Out(control_signature(params))
+    frame : Out(frame_size_signature())
+        To VideoInput.frame: FRAME_SIZE, and CONTROL.FRAME_SIZE_FIXED as `force`.
+    video_input : In(video_input_status_signature())
+        VideoInput.status.
     video : In(video_status_signature(params))
         FeatureExtractor.status.
     status : In(core_status_signature(params))
@@ -141,6 +144,8 @@ class ControlStatus(wiring.Component):
         super().__init__({
             "bus": In(avalon_mm_signature(self.map.address_bits)),
             "control": Out(control_signature(params)),
+            "frame": Out(frame_size_signature()),
+            "video_input": In(video_input_status_signature()),
             "video": In(video_status_signature(params)),
             "status": In(core_status_signature(params)),
             "dictionary": Out(stream.Signature(field_load_layout(params))),
@@ -214,9 +219,9 @@ class ControlStatus(wiring.Component):
         m.d.sync += soft_reset.eq(written("COMMAND") & bit("COMMAND", "SOFT_RESET"))
         m.d.comb += [
             self.control.enable.eq(field("CONTROL", "ENABLE")),
-            self.control.frame_size_fixed.eq(field("CONTROL", "FRAME_SIZE_FIXED")),
-            self.control.frame_width.eq(field("FRAME_SIZE", "WIDTH")),
-            self.control.frame_height.eq(field("FRAME_SIZE", "HEIGHT")),
+            self.frame.force.eq(field("CONTROL", "FRAME_SIZE_FIXED")),
+            self.frame.width.eq(field("FRAME_SIZE", "WIDTH")),
+            self.frame.height.eq(field("FRAME_SIZE", "HEIGHT")),
         ]
 
         # -- load streams: one output register each; a write waits while it is full
@@ -282,15 +287,21 @@ class ControlStatus(wiring.Component):
         # -- counters and flags ---------------------------------------------------
         request_errors = Signal(32)
         overflows = Signal(32)
-        flags = Signal(3)
-        previous_errors = Signal.like(self.video.errors)
+        flags = Signal(4)
         settling = Signal()               # the cycle after a soft reset: counters restart
-        m.d.sync += [previous_errors.eq(self.video.errors), settling.eq(soft_reset),
+        m.d.sync += [settling.eq(soft_reset),
                      request_errors.eq(request_errors + self.status.request_error),
                      overflows.eq(overflows + self.status.overflow)]
-        video_error = (self.video.errors != previous_errors) & ~settling
-        raised = Cat(video_error, self.status.request_error, self.status.overflow)
-        cleared = Mux(written("ERROR_FLAGS"), masked[:3], 0)
+
+        def changed(counter):
+            previous = Signal.like(counter)
+            m.d.sync += previous.eq(counter)
+            return (counter != previous) & ~settling
+
+        vi = self.video_input
+        raised = Cat(changed(self.video.errors), self.status.request_error,
+                     self.status.overflow | changed(vi.overflow), changed(vi.mismatches))
+        cleared = Mux(written("ERROR_FLAGS"), masked[:4], 0)
         m.d.sync += flags.eq((flags & ~cleared) | raised)
 
         with m.If(soft_reset):            # last: wins over everything above
@@ -308,7 +319,13 @@ class ControlStatus(wiring.Component):
                        "DICT_READY": ~self.dictionary.valid,
                        "CLASS_READY": ~self.classes.valid,
                        "REQUEST_READY": ~self.requests.valid, "RESULT_VALID": held_valid},
-            "ERROR_FLAGS": {"VIDEO": flags[0], "REQUEST": flags[1], "OVERFLOW": flags[2]},
+            "ERROR_FLAGS": {"VIDEO": flags[0], "REQUEST": flags[1], "OVERFLOW": flags[2],
+                            "MISMATCH": flags[3]},
+            "VIDEO_INPUT_SIZE": {"WIDTH": vi.width, "HEIGHT": vi.height},
+            "VIDEO_INPUT_STATUS": {"CONTROL": vi.control, "INTERLACE": vi.interlace},
+            "VIDEO_OVERFLOW_COUNT": {"VALUE": vi.overflow},
+            "VIDEO_MISMATCH_COUNT": {"VALUE": vi.mismatches},
+            "VIDEO_SKIPPED_COUNT": {"VALUE": vi.skipped},
             "LAST_VIDEO_ERROR": {"CODE": self.video.last_error},
             "FRAME_COUNT": {"VALUE": self.video.frames},
             "VIDEO_ERROR_COUNT": {"VALUE": self.video.errors},

@@ -178,7 +178,7 @@ def test_reset_values_and_id_block(params):
         assert await b.read("ID_NUM_FIELDS") == params.num_fields
         assert await b.read("ID_FV_BITS") == params.fv_bits
         assert await b.read("ID_LIKELIHOOD_BITS") == params.likelihood_bits
-        assert b.ctx.get(b.dut.control.frame_width) == params.max_width
+        assert b.ctx.get(b.dut.frame.width) == params.max_width
         assert await b.read(0x0FC) == 0                     # an unused address
     Bench(params, seed=1).run(scenario)
 
@@ -199,9 +199,10 @@ def test_rw_read_back_with_byteenable():
         ctl, size = b.map.decode("CONTROL", model["CONTROL"]), b.map.decode(
             "FRAME_SIZE", model["FRAME_SIZE"])
         control = b.dut.control
+        frame = b.dut.frame
         assert b.ctx.get(control.enable) == ctl["ENABLE"]
-        assert b.ctx.get(control.frame_size_fixed) == ctl["FRAME_SIZE_FIXED"]
-        assert (b.ctx.get(control.frame_width), b.ctx.get(control.frame_height)) == \
+        assert b.ctx.get(frame.force) == ctl["FRAME_SIZE_FIXED"]
+        assert (b.ctx.get(frame.width), b.ctx.get(frame.height)) == \
             (size["WIDTH"], size["HEIGHT"])
         for reg in b.map.registers:
             if reg.access in (Access.WO, Access.PULSE):
@@ -250,7 +251,7 @@ def test_counters_and_w1c_flags():
         assert await b.read("REQUEST_ERROR_COUNT") == 5
         assert await b.read("OVERFLOW_COUNT") == 3
         assert await b.read("ERROR_FLAGS") == 0b110
-        await b.write("ERROR_FLAGS", 0b001)                 # 0 bits leave, VIDEO is 0
+        await b.write("ERROR_FLAGS", 0b1001)                # 0 bits leave; VIDEO, MISMATCH 0
         assert await b.read("ERROR_FLAGS") == 0b110
         await b.write("ERROR_FLAGS", 0b010)
         assert await b.read("ERROR_FLAGS") == 0b100
@@ -268,6 +269,7 @@ def test_counters_and_w1c_flags():
         ctx.set(video.in_frame, 1)
         ctx.set(status.busy, 1)
         ctx.set(status.request_level, 13)
+        await ctx.tick()                                # a flag follows a cycle later
         assert await b.read_field("ERROR_FLAGS", "VIDEO") == 1
         assert await b.read("VIDEO_ERROR_COUNT") == 1
         assert await b.read("LAST_VIDEO_ERROR") == 5
@@ -275,6 +277,25 @@ def test_counters_and_w1c_flags():
         assert await b.read("REQUEST_LEVEL") == 13
         st = b.map.decode("STATUS", await b.read("STATUS"))
         assert st["BUSY"] == st["IN_FRAME"] == 1
+        await b.write("ERROR_FLAGS", 0b1111)
+        vi = b.dut.video_input
+        for signal, value in [(vi.width, 1920), (vi.height, 1080), (vi.control, 1),
+                              (vi.interlace, 0xA), (vi.skipped, 3)]:
+            ctx.set(signal, value)
+        await ctx.tick()
+        assert await b.read("VIDEO_INPUT_SIZE") == 1080 << 16 | 1920
+        assert await b.read("VIDEO_INPUT_STATUS") == 0xA1
+        assert await b.read("VIDEO_SKIPPED_COUNT") == 3
+        assert await b.read("ERROR_FLAGS") == 0             # skipped packets are no error
+        ctx.set(vi.overflow, 9)
+        await ctx.tick()                                # a flag follows a cycle later
+        assert await b.read("ERROR_FLAGS") == 0b0100
+        ctx.set(vi.mismatches, 2)
+        await ctx.tick()                                # a flag follows a cycle later
+        assert await b.read("ERROR_FLAGS") == 0b1100
+        assert await b.read("VIDEO_OVERFLOW_COUNT") == 9
+        assert await b.read("VIDEO_MISMATCH_COUNT") == 2
+        assert await b.read("OVERFLOW_COUNT") == 3          # the core's own, unchanged
     Bench(SMALL, seed=4).run(scenario)
 
 
