@@ -56,3 +56,36 @@ def bench_exactness(args):
         rows[str(m)] = {k: v for k, v in report.items() if k.endswith("_per_million")}
     return {"images": len(frames), "patches": report["patches"],
             "bits": report["bits"], "by_sparsity": rows}
+
+
+def detection_windows(shape, window=64, step=8):
+    """The paper's sliding windows over a frame, by top row: (N, 4) corners."""
+    h, w = shape
+    return np.array([[r, c, r + window - 1, c + window - 1]
+                     for r in range(0, h - window + 1, step)
+                     for c in range(0, w - window + 1, step)], np.int64)
+
+
+def bench_band(args):
+    """Cycles of the band store for the detection pattern over a 640 x 512 frame,
+    by R and memory latency (model.store.band_schedule, exact for a wait-free
+    memory), beside the peer: the summer alone, every line already inside."""
+    from .model.store import _summer_cycles, band_schedule
+    base = CoreParams()
+    shape = (base.max_height, base.max_width)
+    rects = detection_windows(shape, args.window, args.step)
+    summer = int(sum(_summer_cycles(r, base) for r in rects))
+    rows = {}
+    for lines in args.band_lines:
+        p = base.replace(band_lines=lines)
+        for latency in args.latency:
+            done = band_schedule(rects, p, shape, latency=latency, start=0)
+            cycles = int(done[-1])
+            rows[f"R{lines}_lat{latency}"] = {
+                "band_lines": lines, "latency": latency, "cycles": cycles,
+                "stall_cycles": cycles - summer, "ratio_to_summer": round(cycles / summer, 5),
+                "band_m20k": -(-p.band_words * p.num_fields // 20480)}
+    return {"frame": f"{shape[1]}x{shape[0]}", "windows": len(rects),
+            "window": f"{args.window}x{args.window} step {args.step}",
+            "peer_summer_cycles": summer, "mem_burst": base.mem_burst,
+            "mem_pending": base.mem_pending, "configs": rows}

@@ -147,34 +147,43 @@ def pool_requests(shape, count, window, step, seed):
 
 
 def cmd_sim_pool(args):
+    import numpy as np
     from amaranth.hdl import unsigned
-    from .hdl.pooler import FramePooler
     from .model import extract_pfv
     from .model.pool import check_requests
-    from .sim.cases import compare, pool_case, run_case
-    params = CoreParams()
+    from .sim.cases import compare, run_case
+    params = CoreParams() if args.band_lines is None else CoreParams(band_lines=args.band_lines)
     frame = crop(load_image(args.image), args.size)
     volume = extract_pfv(frame, _dictionary(args.dictionary, params), params)
     rects = pool_requests(frame.shape, args.requests, args.window, args.step, args.seed)
     if args.windows is not None:
         rects = rects[:args.requests + args.windows]
-    case = pool_case(params, volume, rects, via_stream=True, idle=args.idle,
-                     backpressure=args.backpressure, seed=args.seed)
-    result = run_case(case, FramePooler(params, tag=unsigned(8)), args.simulator,
-                      waves=args.waves)
+    if args.store == "band" and not args.unsorted:
+        rects = rects[np.argsort(rects[:, 0], kind="stable")]    # the order the band serves best
+    if args.store == "band":
+        case, result, extra = _sim_band_pool(args, params, frame, volume, rects)
+        err_at, tag_at = _result_fields(params, unsigned(8), band=True)
+    else:
+        from .hdl.pooler import FramePooler
+        from .sim.cases import pool_case
+        case = pool_case(params, volume, rects, via_stream=True, idle=args.idle,
+                         backpressure=args.backpressure, seed=args.seed)
+        result = run_case(case, FramePooler(params, tag=unsigned(8)), args.simulator,
+                          waves=args.waves)
+        err_at, tag_at = _result_fields(params, unsigned(8), band=False)
+        extra = {}
     mismatches, first = compare(case, result)
     first_request = result.input_cycles[frame.size]
     cycles = result.cycles - first_request
-    errors = check_requests(case.coords["o"], frame.shape, params)
-    from .hdl.summation import result_layout
-    err_at = result_layout(params, unsigned(8))["error"].offset
-    doc = {"simulator": args.simulator, "size": f"{frame.shape[1]}x{frame.shape[0]}",
+    errors = check_requests(rects, frame.shape, params)
+    doc = {"simulator": args.simulator, "store": args.store,
+           "size": f"{frame.shape[1]}x{frame.shape[0]}",
            "requests": len(rects), "mismatches": mismatches, "cycles": cycles,
            "cycles_per_request": round(cycles / max(1, len(rects)), 2),
            "frame_load_cycles": first_request,
            "errors_expected": int((errors != 0).sum()),
            "errors_seen": sum(1 for word in result.outputs["o"] if (word >> err_at) & 3),
-           "windows": f"{args.window}x{args.window} step {args.step}",
+           "windows": f"{args.window}x{args.window} step {args.step}", **extra,
            "protocol_violations": len(result.violations)}
     if first:
         doc["first_mismatch"] = {"rect": first[0].coord, "expected_error":
@@ -182,6 +191,39 @@ def cmd_sim_pool(args):
                                  "got_error": (first[0].got or {}).get("error")}
     _emit(doc, args.json)
     return 1 if mismatches or result.violations else 0
+
+
+def _result_fields(params, tag, *, band):
+    from .hdl.band_pooler import group_tag_layout
+    from .hdl.summation import result_layout
+    layout = result_layout(params, group_tag_layout(tag) if band else tag)
+    return layout["error"].offset, layout["tag"].offset
+
+
+def _sim_band_pool(args, params, frame, volume, rects):
+    """The frame's PFV stream into external memory, then one group of requests."""
+    from amaranth.hdl import unsigned
+    from .model.store import _summer_cycles, band_schedule
+    from .sim.cases import band_case, run_case
+    from .sim.memory_model import BandPoolerBench, MemoryTiming
+    timing = MemoryTiming(wait=args.mem_wait, latency=args.mem_latency, spread=args.mem_spread)
+    case = band_case(params, [volume], [rects], idle=args.idle, backpressure=args.backpressure,
+                     seed=args.seed)
+    case.config.lanes = False
+    result = run_case(case, BandPoolerBench(params, tag=unsigned(8), timing=timing),
+                      args.simulator, waves=args.waves)
+    out = result.output_cycles["o"]
+    extra = {"band_lines": params.band_lines, "mem_burst": params.mem_burst,
+             "mem_pending": params.mem_pending, "mem_timing": timing.__dict__,
+             "avalon_violations": result.probes.get("violations"), "model_cycles": None}
+    deterministic = not (args.idle or args.backpressure or args.mem_wait or args.mem_spread)
+    if deterministic and len(rects) and rects[0][0] == 0 and out:
+        model = band_schedule(rects, params, frame.shape, latency=args.mem_latency,
+                              start=out[0] - _summer_cycles(rects[0], params))
+        extra["model_cycles"] = int(model[-1] - model[0])
+        extra["model_matches"] = [int(c) for c in model] == out
+    extra["summer_cycles"] = int(sum(_summer_cycles(r, params) for r in rects))
+    return case, result, extra
 
 
 def pipeline_latency(params, shape, result):
@@ -215,7 +257,8 @@ def cmd_verilog(args):
 
 def cmd_bench(args):
     from . import bench
-    doc = {"model": bench.bench_model, "exactness": bench.bench_exactness}[args.what](args)
+    doc = {"model": bench.bench_model, "exactness": bench.bench_exactness,
+           "band": bench.bench_band}[args.what](args)
     _emit(doc, args.json)
 
 
@@ -258,6 +301,16 @@ def parser():
     p.add_argument("--step", type=int, default=8, help="pool: detection window step")
     p.add_argument("--windows", type=int, default=None,
                    help="pool: keep only the first N detection windows")
+    p.add_argument("--store", choices=["band", "frame"], default="band",
+                   help="pool: PFVs through external memory and an R-line band (the paper's), "
+                        "or a whole frame in internal memory")
+    p.add_argument("--band-lines", type=int, default=None, help="pool: R (default 64)")
+    p.add_argument("--unsorted", action="store_true",
+                   help="pool: keep the requests in their random order (default: by top row)")
+    p.add_argument("--mem-latency", type=int, default=20, help="pool: memory read latency")
+    p.add_argument("--mem-wait", type=int, default=0, help="pool: waitrequest chance /256")
+    p.add_argument("--mem-spread", type=int, default=0,
+                   help="pool: extra random read latency 0..N (N = 2^n - 1)")
     p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
     p.add_argument("--image", default="camera")
     p.add_argument("--size", type=_size, default=(32, 16),
@@ -281,8 +334,14 @@ def parser():
     p.set_defaults(run=cmd_verilog)
 
     p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
-    p.add_argument("what", choices=["model", "exactness"])
+    p.add_argument("what", choices=["model", "exactness", "band"])
     p.add_argument("--repeat", type=int, default=15)
+    p.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
+                   help="band: R values to compare")
+    p.add_argument("--latency", type=int, nargs="+", default=[20, 100],
+                   help="band: memory read latencies (cycles)")
+    p.add_argument("--window", type=int, default=64, help="band: detection window side")
+    p.add_argument("--step", type=int, default=8, help="band: detection window step")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_bench)
 

@@ -113,8 +113,8 @@ class PfvBand(wiring.Component):
                      entry.addr.eq(issued_slot * p.max_width + col), entry.count.eq(count),
                      entry.line_end.eq(line_end)]
         m.d.sync += offered.eq(want & bus.waitrequest)
+        m.d.comb += flight.w_en.eq(want & ~bus.waitrequest)
         with m.If(want & ~bus.waitrequest):
-            m.d.comb += flight.w_en.eq(1)
             with m.If(line_end):
                 m.d.sync += [col.eq(0), issued.eq(issued + 1),
                              issued_slot.eq(Mux(issued_slot == p.band_lines - 1, 0,
@@ -129,9 +129,9 @@ class PfvBand(wiring.Component):
         wr = ram.write_port()
         m.d.comb += [wr.addr.eq(head.addr + got), wr.data.eq(bus.readdata),
                      wr.en.eq(bus.readdatavalid)]
+        m.d.comb += flight.r_en.eq(bus.readdatavalid & (got == head.count - 1))
         with m.If(bus.readdatavalid):
             with m.If(got == head.count - 1):
-                m.d.comb += flight.r_en.eq(1)
                 m.d.sync += got.eq(0)
                 with m.If(head.line_end):
                     m.d.sync += self.filled.eq(self.filled + 1)

@@ -137,22 +137,19 @@ class BandPooler(wiring.Component):
                      band.frame.complete.eq(state.complete), band.available.eq(available),
                      band.buffer.eq(self.groups[0]), summer.i.payload.eq(req)]
 
-        with m.If(closing):
-            m.d.comb += band.hold.eq(1)
-            with m.If(quiet):
-                m.d.comb += [band.rebase.eq(1), band.to.eq(0)]
-                m.d.sync += [closing.eq(0), self.groups.eq(self.groups + 1)]
-        with m.Elif(check.o.valid):
-            outside = (top < band.lo) | (top > band.issued)
-            ready = (req.error != 0) | (bottom <= band.filled)
-            with m.If((req.error == 0) & outside):
-                m.d.comb += band.hold.eq(1)
-                with m.If(quiet):
-                    m.d.comb += [band.rebase.eq(1), band.to.eq(top)]
-            with m.Elif((req.error == 0) & (top > band.lo)):
-                with m.If(~summer.reading):
-                    m.d.comb += [band.slide.eq(1), band.to.eq(top)]
-            with m.Elif(ready):
-                m.d.comb += [summer.i.valid.eq(1), check.o.ready.eq(summer.i.ready)]
-                with m.If(summer.i.ready & req.tag.last):
-                    m.d.sync += closing.eq(1)
+        # the address calculator's decisions, as plain expressions (defined from
+        # cycle 0 in every simulator)
+        good = check.o.valid & ~closing & (req.error == 0)
+        outside = good & ((top < band.lo) | (top > band.issued))     # rebase the band
+        below = good & ~outside & (top > band.lo)                      # slide it down
+        ready = check.o.valid & ~closing & ~outside & ~below & (
+            (req.error != 0) | (bottom <= band.filled))
+        m.d.comb += [band.hold.eq(closing | outside),
+                     band.rebase.eq((closing | outside) & quiet),
+                     band.slide.eq(below & ~summer.reading),
+                     band.to.eq(Mux(closing, 0, top)),
+                     summer.i.valid.eq(ready), check.o.ready.eq(ready & summer.i.ready)]
+        with m.If(closing & quiet):
+            m.d.sync += [closing.eq(0), self.groups.eq(self.groups + 1)]
+        with m.If(ready & summer.i.ready & req.tag.last):
+            m.d.sync += closing.eq(1)

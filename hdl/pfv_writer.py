@@ -96,26 +96,31 @@ class PfvWriter(wiring.Component):
         take = self.pfv.valid & self.pfv.ready
         m.d.comb += [words.w_data.eq(item.pfv), desc.eq(open_)]
 
+        # the four cases of a cycle, as plain expressions (enables must be
+        # defined from cycle 0 in every simulator)
+        new_row = tag.row != open_.row
+        begin = ~closing & take & tag.first & ~tag.error
+        abort = ~closing & ~begin & take & in_frame & tag.error
+        extend = ~closing & ~begin & ~abort & take & in_frame
+        split = extend & (new_row | (open_.count == p.mem_burst))
+        m.d.comb += [
+            words.w_en.eq(begin | extend),
+            bursts.w_en.eq(closing | (abort & (open_.count != 0)) | split),
+        ]
         with m.If(closing):                 # after a last or error item: close the frame
-            m.d.comb += [bursts.w_en.eq(1), desc.row_end.eq(open_.count != 0),
-                         desc.frame_end.eq(1)]
+            m.d.comb += [desc.row_end.eq(open_.count != 0), desc.frame_end.eq(1)]
             with m.If(bursts.w_rdy):
                 m.d.sync += [closing.eq(0), in_frame.eq(0)]
-        with m.Elif(take & tag.first & ~tag.error):
-            m.d.comb += words.w_en.eq(1)
+        with m.If(begin):
             m.d.sync += [begun.eq(begun + 1), in_frame.eq(1), closing.eq(tag.last),
                          open_.row.eq(0), open_.col.eq(0), open_.count.eq(1),
                          open_.buffer.eq(begun[0]), open_.start.eq(1)]
-        with m.Elif(take & in_frame & tag.error):
-            m.d.sync += [closing.eq(1), open_.count.eq(0)]
-            with m.If(open_.count != 0):    # the row under way is not complete
-                m.d.comb += [bursts.w_en.eq(1), desc.row_end.eq(0)]
-                m.d.sync += open_.start.eq(0)
-        with m.Elif(take & in_frame):
-            m.d.comb += words.w_en.eq(1)
-            new_row = tag.row != open_.row
-            with m.If(new_row | (open_.count == p.mem_burst)):
-                m.d.comb += [bursts.w_en.eq(1), desc.row_end.eq(new_row)]
+        with m.If(abort):                   # the row under way is not complete
+            m.d.comb += desc.row_end.eq(0)
+            m.d.sync += [closing.eq(1), open_.count.eq(0), open_.start.eq(0)]
+        with m.If(extend):
+            m.d.comb += desc.row_end.eq(new_row)
+            with m.If(split):
                 m.d.sync += [open_.row.eq(tag.row), open_.col.eq(tag.col),
                              open_.count.eq(1), open_.start.eq(0)]
             with m.Else():
@@ -142,8 +147,9 @@ class PfvWriter(wiring.Component):
                     with m.If(burst.frame_end):
                         m.d.sync += state.complete.eq(1)
 
+        beat = bus.write & ~bus.waitrequest
+        m.d.comb += [bursts.r_en.eq(left == 0), words.r_en.eq(beat)]
         with m.If(left == 0):
-            m.d.comb += bursts.r_en.eq(1)
             with m.If(bursts.r_rdy):
                 with m.If(desc.start):
                     m.d.sync += self.started.eq(self.started + 1)
@@ -155,8 +161,7 @@ class PfvWriter(wiring.Component):
                     finish(desc)
                 with m.Else():
                     m.d.sync += [cur.eq(desc), left.eq(desc.count)]
-        with m.Elif(bus.write & ~bus.waitrequest):
-            m.d.comb += words.r_en.eq(1)
+        with m.Elif(beat):
             m.d.sync += left.eq(left - 1)
             with m.If(left == 1):
                 finish(cur)

@@ -1,7 +1,9 @@
 """Region classification: requests over a stored frame, classified.
 
-FramePooler (request check, quadrant sums) then Classifier (class matrix,
-row arbiter, MACs). Every request gets one result, in request order: the
+A PFV store with its summer (FramePooler: a whole frame inside; or, with
+store="band", BandPooler: external memory and an R-line band, requests in
+groups per frame, docs/spec.md section 10) then Classifier (class matrix, row
+arbiter, MACs). Every request gets one result, in request order: the
 class likelihoods and label of its FV, the FV itself when `want_fv`, and its
 error code; a request with an error is classified as FV = 0 (its
 likelihoods are the biases) and must be read by its code.
@@ -11,6 +13,8 @@ from amaranth.hdl import Module, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
+from .avalon import avalon_master_signature
+from .band_pooler import BandPooler, group_tag_layout
 from .classifier import Classifier, class_load_layout, class_out_layout
 from .layouts import pixel_tag_layout
 from .pooler import FramePooler
@@ -24,13 +28,20 @@ def _inner_tag(tag):
     return data.StructLayout({"want_fv": unsigned(1), "tag": tag})
 
 
-def region_request_layout(params, tag=unsigned(0)):
-    """Two inclusive corners, whether the FV should come back, and a tag."""
-    return request_layout(params, _inner_tag(tag))
+def region_request_layout(params, tag=unsigned(0), store="frame"):
+    """Two inclusive corners, whether the FV should come back, a tag (and, for
+    the band store, the end-of-group flag)."""
+    inner = _inner_tag(tag)
+    return request_layout(params, group_tag_layout(inner) if store == "band" else inner)
 
 
-def region_result_layout(params, tag=unsigned(0)):
-    return class_out_layout(params, data.StructLayout({"error": unsigned(2), "tag": tag}))
+def _result_tag(tag, store):
+    fields = {"error": unsigned(2), "tag": tag}
+    return data.StructLayout(fields | {"last": unsigned(1)} if store == "band" else fields)
+
+
+def region_result_layout(params, tag=unsigned(0), store="frame"):
+    return class_out_layout(params, _result_tag(tag, store))
 
 
 class RegionClassifier(wiring.Component):
@@ -42,21 +53,29 @@ class RegionClassifier(wiring.Component):
     o : Out(stream.Signature(region_result_layout(params, tag)))
     load : In(stream.Signature(class_load_layout(params)))
         Class matrix writes (Classifier).
+    mem : Out(avalon_master_signature(params))
+        With store="band": the external memory.
     """
 
-    def __init__(self, params, *, tag=unsigned(0), macs=None, model=None, init=None,
-                 size=(0, 0)):
-        self.params = params
-        self._pooler = FramePooler(params, tag=_inner_tag(tag), init=init, size=size)
+    def __init__(self, params, *, tag=unsigned(0), macs=None, model=None, store="frame",
+                 init=None, size=(0, 0)):
+        if store not in ("frame", "band"):
+            raise ValueError(f"store = {store!r} is not supported: allowed 'frame', 'band'")
+        self.params, self.store = params, store
+        self._pooler = (BandPooler(params, tag=_inner_tag(tag)) if store == "band" else
+                        FramePooler(params, tag=_inner_tag(tag), init=init, size=size))
         self._classifier = Classifier(params, macs=macs, model=model,
-                                      tag=data.StructLayout({"error": unsigned(2), "tag": tag}))
+                                      tag=_result_tag(tag, store))
         self.cycles_per_fv = self._classifier.cycles_per_fv
-        super().__init__({
+        members = {
             "pfv": In(stream.Signature(pfv_layout(params, pixel_tag_layout(params)))),
-            "i": In(stream.Signature(region_request_layout(params, tag))),
-            "o": Out(stream.Signature(region_result_layout(params, tag))),
+            "i": In(stream.Signature(region_request_layout(params, tag, store))),
+            "o": Out(stream.Signature(region_result_layout(params, tag, store))),
             "load": In(stream.Signature(class_load_layout(params))),
-        })
+        }
+        if store == "band":
+            members["mem"] = Out(avalon_master_signature(params))
+        super().__init__(members)
 
     def elaborate(self, platform):
         m = Module()
@@ -67,11 +86,15 @@ class RegionClassifier(wiring.Component):
         wiring.connect(m, wiring.flipped(self.load), classify.load)
         wiring.connect(m, classify.o, wiring.flipped(self.o))
         result = pool.o.payload
+        inner = result.tag.tag if self.store == "band" else result.tag
         m.d.comb += [
             classify.i.valid.eq(pool.o.valid), pool.o.ready.eq(classify.i.ready),
             classify.i.payload.fv.eq(result.fv),
-            classify.i.payload.want_fv.eq(result.tag.want_fv),
+            classify.i.payload.want_fv.eq(inner.want_fv),
             classify.i.payload.tag.error.eq(result.error),
-            classify.i.payload.tag.tag.eq(result.tag.tag),
+            classify.i.payload.tag.tag.eq(inner.tag),
         ]
+        if self.store == "band":
+            wiring.connect(m, pool.mem, wiring.flipped(self.mem))
+            m.d.comb += classify.i.payload.tag.last.eq(result.tag.last)
         return m

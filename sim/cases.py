@@ -15,7 +15,7 @@ from .bits import pack_rows, unpack_rows
 from .engine import BenchConfig
 
 __all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
-           "extractor_case", "pool_case", "region_case", "band_case", "pfv_items", "run_case",
+           "extractor_case", "pool_case", "region_case", "band_case", "region_band_case", "pfv_items", "run_case",
            "compare"]
 
 
@@ -357,6 +357,18 @@ def pfv_items(params, volume, *, error_at=None):
     return out
 
 
+def _frame_items(params, frames):
+    """The PFV items of frames [volume or (volume, error_at)], and each frame as
+    stored: a frame broken off after `error_at` items keeps its complete rows."""
+    inputs, stored = [], []
+    for frame in frames:
+        volume, error_at = frame if isinstance(frame, tuple) else (frame, None)
+        inputs += [("pfv", word) for word in pfv_items(params, volume, error_at=error_at)]
+        rows = volume.shape[0] if error_at is None else error_at // volume.shape[1]
+        stored.append(volume[:rows])
+    return inputs, stored
+
+
 def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0, seed=0,
               probes=True):
     """Frames through BandPoolerBench and one group of requests per frame.
@@ -376,12 +388,8 @@ def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0,
     req, res = request_layout(params, gtag), result_layout(params, gtag)
     limit = (1 << tag_bits) - 1
     mask = np.array([(1 << params.row_bits) - 1, (1 << params.col_bits) - 1] * 2)
-    inputs, stored, rects_all = [], [], []
-    for frame in frames:
-        volume, error_at = frame if isinstance(frame, tuple) else (frame, None)
-        inputs += [("pfv", word) for word in pfv_items(params, volume, error_at=error_at)]
-        rows = volume.shape[0] if error_at is None else error_at // volume.shape[1]
-        stored.append(volume[:rows])
+    inputs, stored = _frame_items(params, frames)
+    rects_all = []
     groups = [np.asarray(g, np.int64).reshape(-1, 4) & mask for g in groups]
     expected, n = [], 0
     for g, ((fvs, codes), rects) in enumerate(zip(group_results(stored, groups, params), groups)):
@@ -408,3 +416,47 @@ def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0,
     case = Case(config, {"o": expected}, {"o": decode}, {"o": rects_all},
                 probes={"violations": 0, "groups": len(groups) & 0xFFFF} if probes else {})
     return case
+
+
+def region_band_case(params, frames, groups, model, *, want_fv=None, tag_bits=8, idle=0.0,
+                     backpressure=0.0, seed=0):
+    """Frames and groups of requests through RegionClassifier(store="band") on
+    the memory model (model preloaded). Expected: model.store.group_results,
+    classified by `model` (FV = 0 for a request with an error), the FV where
+    want_fv, the error code, the tag and the group's last flag."""
+    from amaranth.hdl import unsigned
+    from ..hdl.region_classifier import region_request_layout, region_result_layout
+    from ..model.store import group_results
+    req = region_request_layout(params, unsigned(tag_bits), "band")
+    res = region_result_layout(params, unsigned(tag_bits), "band")
+    limit = (1 << tag_bits) - 1
+    mask = np.array([(1 << params.row_bits) - 1, (1 << params.col_bits) - 1] * 2)
+    inputs, stored = _frame_items(params, frames)
+    groups = [np.asarray(g, np.int64).reshape(-1, 4) & mask for g in groups]
+    rows = len(model.bias)
+    expected, rects_all, n = [], [], 0
+    for g, ((fvs, codes), rects) in enumerate(zip(group_results(stored, groups, params), groups)):
+        cl, labels = model.likelihoods(fvs), model.labels(fvs)
+        for k, (r0, c0, r1, c1) in enumerate(rects.tolist()):
+            want = 1 if want_fv is None else int(want_fv[n])
+            last = int(k == len(rects) - 1)
+            inputs.append(("i", req.const({"r0": r0, "c0": c0, "r1": r1, "c1": c1, "tag": {
+                "tag": {"want_fv": want, "tag": n & limit}, "last": last}}).as_value().value))
+            expected.append(res.const({
+                "likelihoods": [int(v) for v in cl[k]] + [0] * (params.num_classes - rows),
+                "label": int(labels[k]), "fv": fvs[k].tolist(),
+                "want_fv": want,
+                "tag": {"error": int(codes[k]), "tag": n & limit, "last": last},
+            }).as_value().value)
+            rects_all.append((g, r0, c0, r1, c1))
+            n += 1
+    budget = n * (_largest_request_cycles(params) + params.num_classes * params.feature_len)
+    config = BenchConfig(inputs=inputs, outputs={"o": n}, idle=idle, backpressure=backpressure,
+                         seed=seed, max_cycles=4 * (budget + 4 * len(inputs)) + 5000,
+                         lanes=True, drain_cycles=256 + 4 * params.max_width,
+                         probes=["violations"])
+    decode = lambda word: {"label": data.Const(res, word).label,
+                           "error": data.Const(res, word).tag.error,
+                           "tag": data.Const(res, word).tag.tag}
+    return Case(config, {"o": expected}, {"o": decode}, {"o": rects_all},
+                probes={"violations": 0})

@@ -15,18 +15,14 @@ burstcount outside 1..mem_burst, a misaligned address.
 from dataclasses import dataclass
 
 from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
-from amaranth.lib import data, fifo, stream, wiring
+from amaranth.lib import data, fifo, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..hdl.avalon import avalon_master_signature
-from ..hdl.band_pooler import BandPooler, group_tag_layout
-from ..hdl.layouts import pixel_tag_layout
-from ..hdl.requests import request_layout
-from ..hdl.summation import result_layout
-from ..hdl.threshold import pfv_layout
+from ..hdl.band_pooler import BandPooler
 
-__all__ = ["MemoryTiming", "AvalonMemoryModel", "BandPoolerBench"]
+__all__ = ["MemoryTiming", "AvalonMemoryModel", "MemoryBench", "BandPoolerBench"]
 
 
 @dataclass(frozen=True)
@@ -126,10 +122,10 @@ class AvalonMemoryModel(wiring.Component):
         m.d.comb += [rd.addr.eq((head.word + sent)[:word_bits]), rd.en.eq(1)]
         m.d.sync += bus.readdatavalid.eq(go)
         m.d.comb += bus.readdata.eq(rd.data)
+        m.d.comb += queue.r_en.eq(go & (sent == head.count - 1))
         with m.If(go):
             m.d.sync += self.reads.eq(self.reads + 1)
             with m.If(sent == head.count - 1):
-                m.d.comb += queue.r_en.eq(1)
                 m.d.sync += sent.eq(0)
             with m.Else():
                 m.d.sync += sent.eq(sent + 1)
@@ -155,20 +151,16 @@ class AvalonMemoryModel(wiring.Component):
             m.d.sync += self.violations.eq(self.violations + 1)
 
 
-class BandPoolerBench(wiring.Component):
-    """BandPooler with the memory model on its Avalon-MM port: streams only."""
+class MemoryBench(wiring.Component):
+    """A component with an Avalon-MM `mem` port, the memory model on it: every
+    other member of the component's, and the model's counters."""
 
-    def __init__(self, params, *, tag=unsigned(0), timing=MemoryTiming()):
-        self.params, self.timing = params, timing
-        self.dut = BandPooler(params, tag=tag)
-        gtag = group_tag_layout(tag)
-        super().__init__({
-            "pfv": In(stream.Signature(pfv_layout(params, pixel_tag_layout(params)))),
-            "i": In(stream.Signature(request_layout(params, gtag))),
-            "o": Out(stream.Signature(result_layout(params, gtag))),
-            "groups": Out(16),
-            "violations": Out(32), "reads": Out(32), "writes": Out(32),
-        })
+    def __init__(self, dut, params, *, timing=MemoryTiming()):
+        self.dut, self.params, self.timing = dut, params, timing
+        members = {name: member for name, member in dut.signature.members.items()
+                   if name != "mem"}
+        super().__init__(members | {"violations": Out(32), "reads": Out(32),
+                                    "writes": Out(32)})
 
     def elaborate(self, platform):
         m = Module()
@@ -176,9 +168,21 @@ class BandPoolerBench(wiring.Component):
         m.submodules.memory = memory = AvalonMemoryModel(
             self.params, 2 * self.params.frame_words, self.timing)
         wiring.connect(m, dut.mem, memory.bus)
-        wiring.connect(m, wiring.flipped(self.pfv), dut.pfv)
-        wiring.connect(m, wiring.flipped(self.i), dut.i)
-        wiring.connect(m, dut.o, wiring.flipped(self.o))
-        m.d.comb += [self.groups.eq(dut.groups), self.violations.eq(memory.violations),
-                     self.reads.eq(memory.reads), self.writes.eq(memory.writes)]
+        for name, member in dut.signature.members.items():
+            if name == "mem":
+                continue
+            ours, theirs = getattr(self, name), getattr(dut, name)
+            if member.is_signature:
+                wiring.connect(m, wiring.flipped(ours), theirs)
+            elif member.flow == In:
+                m.d.comb += theirs.eq(ours)
+            else:
+                m.d.comb += ours.eq(theirs)
+        m.d.comb += [self.violations.eq(memory.violations), self.reads.eq(memory.reads),
+                     self.writes.eq(memory.writes)]
         return m
+
+
+def BandPoolerBench(params, *, tag=unsigned(0), timing=MemoryTiming()):
+    """BandPooler with the memory model on its Avalon-MM port: streams only."""
+    return MemoryBench(BandPooler(params, tag=tag), params, timing=timing)

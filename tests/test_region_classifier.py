@@ -56,3 +56,42 @@ def test_verilog_at_k_100(simulator, camera, dictionary):
     dut = RegionClassifier(p, tag=unsigned(8), model=model, init=case.memory,
                            size=case.frame_size)
     assert_matches(case, run_case(case, dut, simulator))
+
+
+def _band_groups(shape, seed):
+    rng = np.random.default_rng(seed)
+    rects = _rects(rng, 10, shape, 16)
+    windows = [[r, c, r + 11, c + 11] for r in range(0, shape[0] - 11, 6)
+               for c in range(0, shape[1] - 11, 10)]
+    return [rects, windows]
+
+
+def test_band_store_amaranth_small(camera):
+    """The paper's path: external memory, band, summer, classifier; two frames,
+    a group each, random memory timing."""
+    from brfcore.sim.cases import region_band_case
+    from brfcore.sim.memory_model import MemoryBench, MemoryTiming
+    p = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3, max_quadrant=8,
+                   band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
+    volume, _, model = _setup(camera, p, learned_dictionary(p), (24, 32))
+    groups = _band_groups((24, 32), 3)
+    case = region_band_case(p, [volume, volume[::-1].copy()], groups, model, idle=0.2,
+                            backpressure=0.3, seed=4)
+    dut = MemoryBench(RegionClassifier(p, tag=unsigned(8), macs=5, model=model, store="band"),
+                      p, timing=MemoryTiming(wait=50, latency=5, spread=3, gap=30))
+    assert_matches(case, run_case(case, dut, "amaranth"))
+
+
+@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
+def test_band_store_verilog_at_k_100(simulator, camera, dictionary):
+    from brfcore.sim.cases import region_band_case
+    from brfcore.sim.memory_model import MemoryBench, MemoryTiming
+    p = CoreParams(max_width=40, max_height=24, max_quadrant=8, band_lines=16, mem_burst=8,
+                   mem_pending=4, request_depth=16)
+    volume, _, model = _setup(camera, p, dictionary, (24, 40))
+    groups = [g[:5] for g in _band_groups((24, 40), 5)]
+    case = region_band_case(p, [volume, volume[:, ::-1].copy()], groups, model, idle=0.1,
+                            backpressure=0.2, seed=2)
+    dut = MemoryBench(RegionClassifier(p, tag=unsigned(8), model=model, store="band"), p,
+                      timing=MemoryTiming(wait=40, latency=8, spread=7))
+    assert_matches(case, run_case(case, dut, simulator))
