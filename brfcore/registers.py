@@ -283,7 +283,9 @@ def _registers(p):
              "(inclusive)", *corner("last (bottom-right)")),
         _reg("REQUEST_TAG", 0x088, Access.RW, "Tag and options of the next request",
              ("TAG", 0, TAG_BITS, 0, "comes back in RESULT_META.TAG"),
-             ("WANT_FV", 16, 1, 0, "comes back in RESULT_META.WANT_FV")),
+             ("WANT_FV", 16, 1, 0, "comes back in RESULT_META.WANT_FV"),
+             ("LAST", 17, 1, 0, "the last request about the current frame (ends its group, "
+              "docs/spec.md section 10); comes back in RESULT_META.LAST")),
         _reg("REQUEST_PUSH", 0x08C, Access.PULSE, "Request submission",
              ("PUSH", 0, 1, 0, "submits REQUEST_START, REQUEST_END, REQUEST_TAG; waits "
               "(waitrequest) while the previous push is not yet taken")),
@@ -308,6 +310,7 @@ def _registers(p):
              ("VALID", 0, 1, 0, "a result is held"),
              ("WANT_FV", 1, 1, 0, "as its request's"),
              ("ERROR", 2, 2, 0, "model.pool.RequestError (0: OK)"),
+             ("LAST", 4, 1, 0, "the last result of its frame's group"),
              ("LABEL", 8, p.label_bits, 0, "the smallest j with the largest likelihood"),
              ("TAG", 16, TAG_BITS, 0, "its request's tag")),
         _reg("RESULT_POP", 0x094, Access.PULSE, "Result release",

@@ -19,7 +19,7 @@ The slave decodes the word address of `bus` against `RegisterMap(params)`
   field written with `commit` set (nothing if no field was written since the
   last commit); CLASS_COEF, CLASS_BIAS, CLASS_ROWS into `classes`
   (class_load_layout: COEF, BIAS, ROWS); REQUEST_PUSH into `requests`
-  (region_request_layout, a TAG_BITS tag);
+  (region_request_layout of the band store, a TAG_BITS tag and LAST);
 - shows the CPU the current item of `results` (region_result_layout) where
   it is, without a copy (the stream keeps it stable until ready): RESULT_META,
   the RESULT_FV and RESULT_LIKELIHOOD windows; RESULT_POP gives `ready` for
@@ -128,10 +128,10 @@ class ControlStatus(wiring.Component):
         To FeatureExtractor.load.
     classes : Out(stream.Signature(class_load_layout(params)))
         To Classifier.load (RegionClassifier.load).
-    requests : Out(stream.Signature(region_request_layout(params, TAG)))
+    requests : Out(stream.Signature(region_request_layout(params, TAG, "band")))
         To RegionClassifier.i (a request port that also takes DMA requests
         needs an arbiter in front).
-    results : In(stream.Signature(region_result_layout(params, TAG)))
+    results : In(stream.Signature(region_result_layout(params, TAG, "band")))
         From RegionClassifier.o; its current item is the held result; `ready`
         is high in the cycle a RESULT_POP write is taken, only.
     """
@@ -150,8 +150,8 @@ class ControlStatus(wiring.Component):
             "status": In(core_status_signature(params)),
             "dictionary": Out(stream.Signature(field_load_layout(params))),
             "classes": Out(stream.Signature(class_load_layout(params))),
-            "requests": Out(stream.Signature(region_request_layout(params, TAG))),
-            "results": In(stream.Signature(region_result_layout(params, TAG))),
+            "requests": Out(stream.Signature(region_request_layout(params, TAG, "band"))),
+            "results": In(stream.Signature(region_result_layout(params, TAG, "band"))),
         })
 
     # -- address decoding ----------------------------------------------------------
@@ -275,8 +275,9 @@ class ControlStatus(wiring.Component):
                          r_out.c0.eq(field("REQUEST_START", "COL")),
                          r_out.r1.eq(field("REQUEST_END", "ROW")),
                          r_out.c1.eq(field("REQUEST_END", "COL")),
-                         r_out.tag.tag.eq(field("REQUEST_TAG", "TAG")),
-                         r_out.tag.want_fv.eq(field("REQUEST_TAG", "WANT_FV"))]
+                         r_out.tag.tag.tag.eq(field("REQUEST_TAG", "TAG")),
+                         r_out.tag.tag.want_fv.eq(field("REQUEST_TAG", "WANT_FV")),
+                         r_out.tag.last.eq(field("REQUEST_TAG", "LAST"))]
         m.d.comb += bus.waitrequest.eq(_any(waits))
 
         # -- the held result: the result stream's current item, read in place (the
@@ -333,7 +334,8 @@ class ControlStatus(wiring.Component):
             "OVERFLOW_COUNT": {"VALUE": overflows},
             "REQUEST_LEVEL": {"VALUE": self.status.request_level},
             "RESULT_META": {"VALID": held_valid, "WANT_FV": held.want_fv,
-                            "ERROR": held.tag.error, "LABEL": held.label, "TAG": held.tag.tag},
+                            "ERROR": held.tag.error, "LAST": held.tag.last,
+                            "LABEL": held.label, "TAG": held.tag.tag},
         }
         m.d.sync += bus.readdatavalid.eq(bus.read)
         with m.If(bus.read):

@@ -20,6 +20,8 @@ from brfcore.hdl.region_classifier import (RegionClassifier, region_request_layo
 from brfcore.model import QuantizedClassifier
 from brfcore.model.pool import check_requests, pool_features
 from brfcore.registers import Access, RegisterMap
+from brfcore.sim.cases import pfv_items
+from brfcore.sim.memory_model import AvalonMemoryModel, MemoryTiming
 
 # small and uneven: K = 6 leaves gaps in the power-of-two windows (G = 24 of 32)
 SMALL = CoreParams(num_fields=6, num_classes=3, max_width=64, max_height=32,
@@ -401,7 +403,7 @@ def test_class_windows(params):
 
 
 def test_request_push():
-    layout, expected = region_request_layout(SMALL, TAG), []
+    layout, expected = region_request_layout(SMALL, TAG, "band"), []
 
     async def scenario(b):
         for _ in range(30):
@@ -414,7 +416,8 @@ def test_request_push():
             t = b.map.decode("REQUEST_TAG", tag)
             await b.write("REQUEST_PUSH", 1)
             expected.append(_load(layout, r0=s["ROW"], c0=s["COL"], r1=e["ROW"], c1=e["COL"],
-                                  tag={"want_fv": t["WANT_FV"], "tag": t["TAG"]}))
+                                  tag={"tag": {"want_fv": t["WANT_FV"], "tag": t["TAG"]},
+                                       "last": t["LAST"]}))
             if b.rng.random() < 0.3:
                 await b.write("REQUEST_PUSH", 0)        # no push for a 0
     bench = Bench(SMALL, seed=8).run(scenario)
@@ -447,7 +450,7 @@ def test_waitrequest_while_a_stream_is_full(name):
 @pytest.mark.parametrize("params", [SMALL, SMALL.replace(coef_bits=18, bias_bits=40)],
                          ids=["1-word likelihoods", "2-word likelihoods"])
 def test_result_window(params):
-    layout = region_result_layout(params, TAG)
+    layout = region_result_layout(params, TAG, "band")
     rng = random.Random(10)
     results = [rng.getrandbits(layout.size) for _ in range(6)]
     rmap = RegisterMap(params)
@@ -465,7 +468,7 @@ def test_result_window(params):
             r = data.Const(layout, value)
             meta = b.map.decode("RESULT_META", await b.read("RESULT_META"))
             assert meta == {"VALID": 1, "WANT_FV": r.want_fv, "ERROR": r.tag.error,
-                            "LABEL": r.label, "TAG": r.tag.tag}
+                            "LAST": r.tag.last, "LABEL": r.label, "TAG": r.tag.tag}
             for g in range(1 << fv_window.dims[0].bits):
                 want = r.fv[g] if g < params.feature_len else 0
                 assert await b.read(fv_window.offset + 4 * g) == want, f"FV[{g}]"
@@ -497,20 +500,23 @@ def test_soft_reset_drops_a_pending_request():
 # -- wired to the real blocks: a CPU without DMA, against the golden model -----------------------
 
 class _CoreSlice(Elaboratable):
-    """The slave connected as the core top level would connect it."""
+    """The slave connected as the core top level connects it; the frame's PFVs
+    come from the test into the band store, on the external-memory model."""
 
-    def __init__(self, params, memory, size):
+    def __init__(self, params):
         self.csr = ControlStatus(params)
         self.extract = FeatureExtractor(params)
-        self.regions = RegionClassifier(params, tag=TAG, macs=8, init=memory, size=size)
+        self.regions = RegionClassifier(params, tag=TAG, macs=8, store="band")
+        self.memory = AvalonMemoryModel(params, 2 * params.frame_words,
+                                        MemoryTiming(wait=40, latency=6, spread=3))
 
     def elaborate(self, platform):
         m = Module()
         m.submodules.csr, m.submodules.extract = self.csr, self.extract
-        m.submodules.regions = self.regions
+        m.submodules.regions, m.submodules.memory = self.regions, self.memory
         wiring.connect(m, self.csr.dictionary, self.extract.load)
         wiring.connect(m, self.extract.status, self.csr.video)
-        wiring.connect(m, self.extract.o, self.regions.pfv)
+        wiring.connect(m, self.regions.mem, self.memory.bus)
         wiring.connect(m, self.csr.classes, self.regions.load)
         wiring.connect(m, self.csr.requests, self.regions.i)
         wiring.connect(m, self.regions.o, self.csr.results)
@@ -521,10 +527,7 @@ def test_classify_requests_through_the_registers():
     p, (h, w) = SMALL, (12, 20)
     rng = np.random.default_rng(14)
     volume = (rng.integers(0, 1 << p.num_fields, (h, w, 1)) & 0xFF).astype(np.uint8)
-    memory = [0] * (p.max_width * p.max_height)
-    for r in range(h):
-        for c in range(w):
-            memory[r * p.max_width + c] = int(volume[r, c, 0])
+    items = pfv_items(p, volume)
     coefs = rng.integers(*p.coef_range, (p.num_classes, p.feature_len), endpoint=True)
     bias = rng.integers(*p.bias_range, p.num_classes, endpoint=True)
     rows = 2                                                # R < J: row 2 reads 0
@@ -540,6 +543,12 @@ def test_classify_requests_through_the_registers():
 
     async def scenario(b):
         rmap = b.map
+        pfv = b.top.regions.pfv
+        for word in items:                                  # the frame into external memory
+            b.ctx.set(pfv.valid, 1)
+            b.ctx.set(pfv.payload.as_value(), word)
+            await b.ctx.tick().until(pfv.ready)
+        b.ctx.set(pfv.valid, 0)
         coef_w, bias_w = rmap.window("CLASS_COEF"), rmap.window("CLASS_BIAS")
         for j in range(p.num_classes):
             for g in range(p.feature_len):
@@ -549,7 +558,8 @@ def test_classify_requests_through_the_registers():
         for n, (r0, c0, r1, c1) in enumerate(rects):
             await b.write("REQUEST_START", rmap.encode("REQUEST_START", ROW=r0, COL=c0))
             await b.write("REQUEST_END", rmap.encode("REQUEST_END", ROW=r1, COL=c1))
-            await b.write("REQUEST_TAG", rmap.encode("REQUEST_TAG", TAG=100 + n, WANT_FV=n % 2))
+            await b.write("REQUEST_TAG", rmap.encode("REQUEST_TAG", TAG=100 + n, WANT_FV=n % 2,
+                                                     LAST=int(n == len(rects) - 1)))
             await b.write("REQUEST_PUSH", 1)
         for n in range(len(rects)):
             for _ in range(500):
@@ -559,7 +569,8 @@ def test_classify_requests_through_the_registers():
             else:
                 raise AssertionError(f"no result for request {n}")
             assert meta == {"VALID": 1, "WANT_FV": n % 2, "ERROR": codes[n],
-                            "LABEL": int(labels[n]), "TAG": 100 + n}, f"request {n}"
+                            "LAST": int(n == len(rects) - 1), "LABEL": int(labels[n]),
+                            "TAG": 100 + n}, f"request {n}"
             fv = [await b.read(rmap.window("RESULT_FV").address(g))
                   for g in range(p.feature_len)]
             assert fv == fvs[n].tolist(), f"FV of request {n}"
@@ -568,4 +579,4 @@ def test_classify_requests_through_the_registers():
             assert cl == likelihoods[n].tolist() + [0] * (p.num_classes - rows), f"CL {n}"
             await b.write("RESULT_POP", 1)
         assert await b.read("FRAME_COUNT") == 0 and await b.read("ERROR_FLAGS") == 0
-    Bench(p, seed=15, top=_CoreSlice(p, memory, (w, h)), sinks=()).run(scenario)
+    Bench(p, seed=15, top=_CoreSlice(p), sinks=()).run(scenario)
