@@ -7,7 +7,8 @@ stimulus on the same cycles and the cycle counts can be compared exactly.
 Inputs are one serial program of (port, payload) transfers, offered in order
 (an optional random idle gap before each; `valid` is held until the transfer).
 With `lanes`, each port runs its own part of the program independently, and an
-item (port, payload, not_before) is not offered before that cycle.
+item (port, payload, not_before) is not offered before that cycle, or, with
+not_before = "after:PORT", before every expected output of PORT has come.
 Each output port takes an expected number of transfers under random
 backpressure; after the last one the engine keeps `ready` high for
 `drain_cycles` and records any further transfer as extra.
@@ -81,11 +82,15 @@ class _Lane:
     def done(self):
         return self.offered is None and self.next == len(self.items)
 
-    def offer(self, inputs, cycle, idle):
+    def offer(self, inputs, cycle, idle, finished=()):
         if self.offered is None and self.next < len(self.items):
             n = self.items[self.next]
             not_before = inputs[n][2] if len(inputs[n]) > 2 else 0
-            if cycle >= not_before and not (idle and self.rng.random() < idle):
+            if isinstance(not_before, str):
+                due = not_before.removeprefix("after:") in finished
+            else:
+                due = cycle >= not_before
+            if due and not (idle and self.rng.random() < idle):
                 self.offered, self.next = n, self.next + 1
         return self.offered
 
@@ -160,8 +165,9 @@ async def run_bench(io, config):
     for cycle in range(config.max_cycles):
         await io.begin_cycle()
         offers = {}
+        finished = {p for p, n in config.outputs.items() if len(result.outputs[p]) >= n}
         for lane in lanes:
-            n = lane.offer(inputs, cycle, config.idle)
+            n = lane.offer(inputs, cycle, config.idle, finished)
             if n is not None:
                 offers[inputs[n][0]] = n
         for port in ports_in:

@@ -1,0 +1,133 @@
+"""brfcore_core: the IP core of the paper's Fig. 7, its interfaces for Platform Designer.
+
+    video (Avalon-ST Video, pixel clock) -> VideoInput -> FeatureExtractor
+        -> RegionClassifier(store="band"): PFV store in external memory (mem),
+           R-line band, quadrant summer, classifier -> results
+    csr (Avalon-MM slave): registers (docs/registers.md), dictionary and class
+        matrix loads, and a request / result window for a CPU without DMA
+    requests (stream sink), results (stream source): the same requests and
+        results for a DMA or a hardware client
+
+Requests from the sink and from the register window are served in the order
+they are taken (the sink first when both offer); each result goes back where
+its request came from. Requests come in groups, one per frame
+(docs/spec.md section 10): `last` ends the group of the current frame.
+
+CONTROL.ENABLE (reset 0) lets video in; until then the video input holds its
+source. COMMAND.SOFT_RESET resets the datapath (extractor, PFV store,
+classifier, their counters) for one cycle; the loaded dictionary, class
+matrix and row count stay (they are configuration), the registers stay, and
+video pixels still in the crossing FIFO are dropped up to the next frame
+start (counted once as NO_SOF). Legal: everything CoreParams allows with
+pixel_bits >= 4 (the Avalon-ST Video type nibble).
+"""
+
+from amaranth.hdl import Module, Mux, ResetInserter, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from ..registers import RegisterMap
+from .avalon import avalon_master_signature
+from .csr import TAG, ControlStatus, avalon_mm_signature
+from .extractor import FeatureExtractor
+from .region_classifier import RegionClassifier, region_request_layout, region_result_layout
+from .video_input import VideoInput, avalon_st_video_signature
+
+__all__ = ["Core", "core_request_layout", "core_result_layout"]
+
+_SOURCE = data.StructLayout({"tag": TAG, "cpu": unsigned(1)})   # where a request came from
+
+
+def core_request_layout(params):
+    return region_request_layout(params, TAG, "band")
+
+
+def core_result_layout(params):
+    return region_result_layout(params, TAG, "band")
+
+
+class Core(wiring.Component):
+    """Members
+    -------
+    video : In(avalon_st_video_signature(params)), pixel domain
+    csr : In(avalon_mm_signature(RegisterMap(params).address_bits))
+    requests : In(stream.Signature(core_request_layout(params)))
+    results : Out(stream.Signature(core_result_layout(params)))
+    mem : Out(avalon_master_signature(params))
+    """
+
+    def __init__(self, params, *, dictionary=None, model=None, fold=None, macs=None,
+                 video_fifo_depth=17):
+        self.params = params
+        self._dictionary, self._model, self._fold, self._macs = dictionary, model, fold, macs
+        self._video_fifo_depth = video_fifo_depth
+        super().__init__({
+            "video": In(avalon_st_video_signature(params)),
+            "csr": In(avalon_mm_signature(RegisterMap(params).address_bits)),
+            "requests": In(stream.Signature(core_request_layout(params))),
+            "results": Out(stream.Signature(core_result_layout(params))),
+            "mem": Out(avalon_master_signature(params)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        p = self.params
+        m.submodules.csr = csr = ControlStatus(p)
+        m.submodules.video_input = video = VideoInput(p, fifo_depth=self._video_fifo_depth)
+        extract = FeatureExtractor(p, dictionary=self._dictionary, fold=self._fold)
+        regions = RegionClassifier(p, tag=_SOURCE, macs=self._macs, model=self._model,
+                                   store="band")
+        datapath = ResetInserter({"sync": csr.control.soft_reset})
+        m.submodules.extract = datapath(extract)
+        m.submodules.regions = datapath(regions)
+
+        wiring.connect(m, wiring.flipped(self.csr), csr.bus)
+        wiring.connect(m, wiring.flipped(self.video), video.i)
+        wiring.connect(m, csr.frame, video.frame)
+        wiring.connect(m, video.status, csr.video_input)
+        wiring.connect(m, extract.status, csr.video)
+        wiring.connect(m, csr.dictionary, extract.load)
+        wiring.connect(m, csr.classes, regions.load)
+        wiring.connect(m, regions.mem, wiring.flipped(self.mem))
+        wiring.connect(m, extract.o, regions.pfv)
+
+        enable = csr.control.enable
+        m.d.comb += [extract.i.payload.eq(video.o.payload),
+                     extract.i.valid.eq(video.o.valid & enable),
+                     video.o.ready.eq(extract.i.ready & enable)]
+        self._merge_requests(m, regions, csr)
+        self._route_results(m, regions, csr)
+        done = regions.o.valid & regions.o.ready
+        m.d.comb += [csr.status.busy.eq(extract.status.in_frame | regions.i.valid |
+                                        regions.o.valid),
+                     csr.status.request_error.eq(done & (regions.o.payload.tag.error != 0)),
+                     csr.status.request_level.eq(0)]
+        return m
+
+    def _merge_requests(self, m, regions, csr):
+        """The sink first, then the register window; the source rides in the tag."""
+        target = regions.i.payload
+        for port, cpu in ((self.requests, 0), (csr.requests, 1)):
+            src = port.payload
+            chosen = port.valid if cpu == 0 else port.valid & ~self.requests.valid
+            with m.If(chosen):
+                m.d.comb += [target.r0.eq(src.r0), target.c0.eq(src.c0), target.r1.eq(src.r1),
+                             target.c1.eq(src.c1), target.tag.last.eq(src.tag.last),
+                             target.tag.tag.want_fv.eq(src.tag.tag.want_fv),
+                             target.tag.tag.tag.tag.eq(src.tag.tag.tag),
+                             target.tag.tag.tag.cpu.eq(cpu)]
+            m.d.comb += port.ready.eq(regions.i.ready & chosen)
+        m.d.comb += regions.i.valid.eq(self.requests.valid | csr.requests.valid)
+
+    def _route_results(self, m, regions, csr):
+        """Each result back to where its request came from."""
+        res = regions.o.payload
+        to_cpu = res.tag.tag.cpu
+        for port, cpu in ((self.results, 0), (csr.results, 1)):
+            out = port.payload
+            m.d.comb += [out.likelihoods.eq(res.likelihoods), out.label.eq(res.label),
+                         out.fv.eq(res.fv), out.want_fv.eq(res.want_fv),
+                         out.tag.error.eq(res.tag.error), out.tag.last.eq(res.tag.last),
+                         out.tag.tag.eq(res.tag.tag.tag),
+                         port.valid.eq(regions.o.valid & (to_cpu == cpu))]
+        m.d.comb += regions.o.ready.eq(Mux(to_cpu, csr.results.ready, self.results.ready))

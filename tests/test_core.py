@@ -1,0 +1,42 @@
+"""The whole core: loads through the registers, video in, requests, results, status."""
+
+import numpy as np
+import pytest
+
+from brfcore import CoreParams
+from brfcore.model import QuantizedClassifier
+from brfcore.sim.cases import run_case
+from brfcore.sim.memory_model import MemoryTiming
+from brfcore.sim.system import SystemBench, system_case
+
+from conftest import assert_matches, learned_dictionary
+
+SMALL = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3, max_quadrant=8,
+                   band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
+
+
+def _model(params, seed):
+    rng = np.random.default_rng(seed)
+    coefs = rng.integers(*params.coef_range, (params.num_classes, params.feature_len),
+                         endpoint=True)
+    bias = rng.integers(*params.bias_range, params.num_classes, endpoint=True)
+    return QuantizedClassifier(coefs, bias, np.arange(params.num_classes))
+
+
+def _windows(shape, side, step):
+    return [[r, c, r + side - 1, c + side - 1] for r in range(0, shape[0] - side + 1, step)
+            for c in range(0, shape[1] - side + 1, step)]
+
+
+def test_frames_through_the_core(camera):
+    """Two good frames of different sizes and a malformed one between them;
+    the detection pattern and bad requests; random idle, backpressure and
+    memory timing."""
+    p = SMALL
+    frames = [camera[100:124, 200:232], (camera[:20, :28], 10), camera[300:320, 50:78]]
+    groups = [_windows((24, 32), 12, 6) + [[0, 0, 24, 3], [5, 5, 3, 9]] + [[8, 0, 23, 15]],
+              _windows((20, 28), 8, 6) + [[0, 0, 19, 27], [4, 4, 19, 11]]]
+    case = system_case(p, learned_dictionary(p), _model(p, 1), frames, groups, idle=0.1,
+                       backpressure=0.2, seed=3)
+    dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=6, spread=7, gap=20))
+    assert_matches(case, run_case(case, dut, "amaranth"))
