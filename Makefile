@@ -5,14 +5,17 @@ READY  := $(VENV)/.installed
 RUN    := PATH="$(abspath $(BIN)):$$PATH" $(BIN)
 JOBS   ?= 2
 
-.PHONY: help test test-full demo bench verilog clean
+.PHONY: help test test-full demo bench verilog quartus resources registers clean
 
 help:
 	@echo "make demo       the main job on the embedded defaults (report in build/demo)"
 	@echo "make test       the fast regression: model, HDL on Amaranth, Icarus and Verilator"
 	@echo "make test-full  also the long full-frame runs"
 	@echo "make bench      benchmarks, JSON in build/bench"
-	@echo "make verilog    Verilog of the blocks in build/verilog"
+	@echo "make verilog    Verilog of the core (build/verilog/brfcore_core.v) and of blocks"
+	@echo "make quartus    Quartus project tree of the core in build/quartus (no Quartus needed)"
+	@echo "make resources  yosys resource estimates of the core, build/reports/resources.{json,md}"
+	@echo "make registers  regenerate docs/registers.md and include/brfcore_regs.h"
 	@echo "make clean      remove build/"
 
 $(READY): pyproject.toml scripts/bootstrap.sh
@@ -33,12 +36,26 @@ bench: $(READY)
 	$(RUN)/brfcore bench exactness --json > build/bench/exactness.json
 	$(RUN)/brfcore sim extract --simulator verilator --size 640x512 --json > build/bench/extract_verilator.json
 	$(RUN)/brfcore resources extract --json > build/bench/resources_extract.json
+	$(RUN)/brfcore bench band --json > build/bench/band.json
+	$(RUN)/brfcore sim pool --simulator verilator --size 640x512 --requests 200 --windows 400 --json > build/bench/pool_verilator.json
 	cat build/bench/*.json
 
 verilog: $(READY)
 	mkdir -p build/verilog
+	$(RUN)/brfcore verilog core -o build/verilog/brfcore_core.v
 	$(RUN)/brfcore verilog distance -o build/verilog/brfcore_distance.v
 	$(RUN)/brfcore verilog extract -o build/verilog/brfcore_extract.v
+
+quartus: $(READY)
+	$(RUN)/brfcore quartus -o build/quartus
+
+resources: $(READY)
+	$(RUN)/brfcore resources core --report build/reports --json > /dev/null
+	cat build/reports/resources.md
+
+registers: $(READY)
+	$(RUN)/brfcore registers markdown -o docs/registers.md
+	$(RUN)/brfcore registers c-header -o include/brfcore_regs.h
 
 clean:
 	rm -rf build

@@ -240,19 +240,51 @@ def pipeline_latency(params, shape, result):
     return {"latency_cycles": max(lat), "latency_min": min(lat)}
 
 
+def _core(params, args):
+    """The IP core with its build-time contents: the dictionary (default: the
+    embedded one) and an empty class matrix, both reloadable at run time."""
+    from .hdl.core import Core
+    return Core(params, dictionary=_dictionary(args.dictionary, params), fold=args.fold)
+
+
 def cmd_verilog(args):
     from .hdl.distance import PatchDistance
     from .hdl.extractor import FeatureExtractor
     from .sim.cocotb_run import emit_verilog
     params = CoreParams()
-    block = {"distance": PatchDistance, "extract": FeatureExtractor}[args.block]
-    kwargs = {"fold": args.fold} if args.block == "extract" else {}
     name = args.name or f"brfcore_{args.block}"
-    text = emit_verilog(block(params, dictionary=_dictionary(args.dictionary, params), **kwargs),
-                        name=name)
+    if args.block == "core":
+        dut = _core(params, args)
+    else:
+        block = {"distance": PatchDistance, "extract": FeatureExtractor}[args.block]
+        kwargs = {"fold": args.fold} if args.block == "extract" else {}
+        dut = block(params, dictionary=_dictionary(args.dictionary, params), **kwargs)
+    text = emit_verilog(dut, name=name)
     with open(args.output, "w") as f:
         f.write(text)
     print(f"wrote {args.output}: module {name}")
+
+
+def cmd_quartus(args):
+    """The core's Quartus project tree, Platform Designer component and memory images."""
+    from .fpga_flow import write_memory_images, write_quartus_tree
+    params = CoreParams()
+    out = write_quartus_tree(_core(params, args), args.output, pixel_mhz=args.pixel_mhz,
+                             core_mhz=args.core_mhz, clock_of={"video": "pixel"},
+                             properties={"csr": {"readLatency": 1}})
+    images = write_memory_images(out / "mem", params,
+                                 dictionary=_dictionary(args.dictionary, params))
+    print(f"wrote {out}: brfcore_core.qsf/.sdc/.v, build scripts, brfcore_core_hw.tcl, "
+          f"{len(images)} memory images in mem/")
+
+
+def cmd_registers(args):
+    from .registers import render_c_header, render_markdown
+    params = CoreParams()
+    text = render_markdown(params) if args.format == "markdown" else render_c_header(params)
+    with open(args.output, "w") as f:
+        f.write(text)
+    print(f"wrote {args.output}")
 
 
 def cmd_bench(args):
@@ -265,8 +297,16 @@ def cmd_bench(args):
 def cmd_resources(args):
     from . import resources
     make = {"extract": resources.resources_extract, "pool": resources.resources_pool,
-            "classify": resources.resources_classify}[args.what]
-    _emit(make(), args.json)
+            "classify": resources.resources_classify, "core": resources.resources_core}[args.what]
+    doc = make()
+    if args.report:
+        from pathlib import Path
+        out = Path(args.report)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "resources.json").write_text(json.dumps(doc, indent=2) + "\n")
+        if args.what == "core":
+            (out / "resources.md").write_text(resources.resources_markdown(doc))
+    _emit(doc, args.json)
 
 
 def cmd_demo(args):
@@ -325,13 +365,26 @@ def parser():
     p.set_defaults(run=lambda a: {"extract": cmd_sim_extract, "pool": cmd_sim_pool,
                                   "distance": cmd_sim_distance}[a.block](a))
 
-    p = sub.add_parser("verilog", help="emit a block's Verilog")
-    p.add_argument("block", choices=["distance", "extract"])
+    p = sub.add_parser("verilog", help="emit a block's Verilog (core: the IP core)")
+    p.add_argument("block", choices=["core", "distance", "extract"])
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--name", help="module name (default brfcore_BLOCK)")
     p.add_argument("--fold", type=int, default=None, help="extract: distance units")
     p.add_argument("--dictionary")
     p.set_defaults(run=cmd_verilog)
+
+    p = sub.add_parser("quartus", help="Quartus project tree of the core (no Quartus needed)")
+    p.add_argument("-o", "--output", default="build/quartus")
+    p.add_argument("--pixel-mhz", type=float, default=20.0)
+    p.add_argument("--core-mhz", type=float, default=300.0)
+    p.add_argument("--fold", type=int, default=None, help="distance units")
+    p.add_argument("--dictionary")
+    p.set_defaults(run=cmd_quartus)
+
+    p = sub.add_parser("registers", help="the register map as Markdown or a C header")
+    p.add_argument("format", choices=["markdown", "c-header"])
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(run=cmd_registers)
 
     p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
     p.add_argument("what", choices=["model", "exactness", "band"])
@@ -346,7 +399,9 @@ def parser():
     p.set_defaults(run=cmd_bench)
 
     p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
-    p.add_argument("what", choices=["extract", "pool", "classify"])
+    p.add_argument("what", choices=["extract", "pool", "classify", "core"])
+    p.add_argument("--report", metavar="DIR",
+                   help="also write DIR/resources.json (and, for core, resources.md)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_resources)
 

@@ -7,7 +7,9 @@ words within a line; a burst is written once all its words are held. For each
 buffer the writer reports the rows written so far (a row counts once its last
 burst has been transferred), the width (from row 0) and whether the frame is
 complete. A malformed frame (its `error` item) is complete with the rows
-written before the error; items outside a frame are dropped.
+whose next row had begun before the error (the row of its last item does not
+count, complete or not); one that failed before its first item is a frame of
+no rows. Items outside a frame are dropped.
 
 Frame f + 2 reuses frame f's buffer: its `first` item waits (the PFV stream is
 held) until `released` (frames whose readers are done, counted) reaches f + 1.
@@ -92,14 +94,16 @@ class PfvWriter(wiring.Component):
 
         may_begin = (begun - self.released)[:16] < 2
         room = words.w_rdy & bursts.w_rdy
-        m.d.comb += self.pfv.ready.eq(room & ~closing & (~tag.first | tag.error | may_begin))
+        opens = tag.first | (tag.error & ~in_frame)           # the item begins a frame
+        m.d.comb += self.pfv.ready.eq(room & ~closing & (~opens | may_begin))
         take = self.pfv.valid & self.pfv.ready
         m.d.comb += [words.w_data.eq(item.pfv), desc.eq(open_)]
 
-        # the four cases of a cycle, as plain expressions (enables must be
-        # defined from cycle 0 in every simulator)
+        # the cases of a cycle, as plain expressions (enables must be defined
+        # from cycle 0 in every simulator)
         new_row = tag.row != open_.row
         begin = ~closing & take & tag.first & ~tag.error
+        empty = ~closing & take & ~in_frame & tag.error        # failed before its first item
         abort = ~closing & ~begin & take & in_frame & tag.error
         extend = ~closing & ~begin & ~abort & take & in_frame
         split = extend & (new_row | (open_.count == p.mem_burst))
@@ -115,7 +119,10 @@ class PfvWriter(wiring.Component):
             m.d.sync += [begun.eq(begun + 1), in_frame.eq(1), closing.eq(tag.last),
                          open_.row.eq(0), open_.col.eq(0), open_.count.eq(1),
                          open_.buffer.eq(begun[0]), open_.start.eq(1)]
-        with m.If(abort):                   # the row under way is not complete
+        with m.If(empty):                   # a frame of no rows
+            m.d.sync += [begun.eq(begun + 1), closing.eq(1), open_.row.eq(0), open_.col.eq(0),
+                         open_.count.eq(0), open_.buffer.eq(begun[0]), open_.start.eq(1)]
+        with m.If(abort):                   # the row under way does not count
             m.d.comb += desc.row_end.eq(0)
             m.d.sync += [closing.eq(1), open_.count.eq(0), open_.start.eq(0)]
         with m.If(extend):

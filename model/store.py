@@ -1,7 +1,7 @@
 """What the PFV store answers: requests in groups, one group per frame (hdl.band_pooler).
 
 Frame f is what its PFV stream wrote: all its rows, or, for a malformed frame,
-the rows complete before its error item. Group f of requests is answered from
+the rows before the row of its last item (none if it had no item). Group f of requests is answered from
 frame f: the FV of each good rectangle, FV = 0 and the error code of
 check_requests for the others (against the frame as written).
 """

@@ -345,26 +345,29 @@ def pfv_items(params, volume, *, error_at=None):
     from ..hdl.layouts import pixel_tag_layout
     from ..hdl.threshold import pfv_layout
     item = pfv_layout(params, pixel_tag_layout(params))
+    tag = item["tag"].offset
+    at = {name: tag + item["tag"].shape[name].offset for name in ("row", "col", "first", "last",
+                                                                  "border", "error")}
     h, w = volume.shape[:2]
-    words = [int.from_bytes(v.tobytes(), "little") for v in volume.reshape(h * w, -1)]
+    words = [int.from_bytes(v.tobytes(), "little") << item["pfv"].offset
+             for v in volume.reshape(h * w, -1)]
     count = len(words) if error_at is None else error_at
-    out = [item.const({"pfv": words[n], "tag": {
-        "row": n // w, "col": n % w, "first": int(n == 0),
-        "last": int(error_at is None and n == h * w - 1)}}).as_value().value
-        for n in range(count)]
+    out = [words[n] | (n // w) << at["row"] | (n % w) << at["col"] | int(n == 0) << at["first"]
+           | int(error_at is None and n == h * w - 1) << at["last"] for n in range(count)]
     if error_at is not None:
-        out.append(item.const({"tag": {"last": 1, "border": 1, "error": 1}}).as_value().value)
+        out.append(1 << at["last"] | 1 << at["border"] | 1 << at["error"])
     return out
 
 
 def _frame_items(params, frames):
     """The PFV items of frames [volume or (volume, error_at)], and each frame as
-    stored: a frame broken off after `error_at` items keeps its complete rows."""
+    stored: a frame broken off after `error_at` items keeps the rows before the
+    row of its last item (docs/spec.md section 10)."""
     inputs, stored = [], []
     for frame in frames:
         volume, error_at = frame if isinstance(frame, tuple) else (frame, None)
         inputs += [("pfv", word) for word in pfv_items(params, volume, error_at=error_at)]
-        rows = volume.shape[0] if error_at is None else error_at // volume.shape[1]
+        rows = volume.shape[0] if error_at is None else max(0, error_at - 1) // volume.shape[1]
         stored.append(volume[:rows])
     return inputs, stored
 

@@ -9,7 +9,8 @@ a word may still be held back (chance gap/256). Writes are stored on every
 beat taken. The model counts the master's breaches of the Avalon-MM rules in
 `violations`: read and write together, a command or write beat changed while
 held by waitrequest, address or burstcount changed within a write burst, a
-burstcount outside 1..mem_burst, a misaligned address.
+burstcount outside 1..mem_burst, a misaligned address, a write into the
+words of a read not yet answered.
 """
 
 from dataclasses import dataclass
@@ -108,8 +109,28 @@ class AvalonMemoryModel(wiring.Component):
                      command.due.eq(now + t.latency + (rnd[8:20] & t.spread)),
                      queue.w_en.eq(bus.read & take & (beats_left == 0))]
         self._answer(m, store, queue, rnd, now, word_bits)
-        self._police(m, beats_left, burst_count, shift)
+        hazard = self._hazards(m, queue, word, beats_left, burst_word)
+        self._police(m, beats_left, burst_count, shift, hazard)
         return m
+
+    def _hazards(self, m, queue, word, beats_left, burst_word):
+        """A write into the words of a read still to be answered: this model
+        answers from the memory as it is then, a real one as it was at the
+        read; the master must not rely on either (a conservative range check)."""
+        bus = self.bus
+        waiting = Signal(range(4 * self.params.mem_pending + 2))     # reads not yet answered
+        lo, hi = Signal(32), Signal(32)
+        accept = queue.w_en
+        answered = queue.r_en
+        m.d.sync += waiting.eq(waiting + accept - answered)
+        end = word + bus.burstcount - 1
+        with m.If(accept):
+            with m.If((waiting == 0) | ((waiting == 1) & answered)):
+                m.d.sync += [lo.eq(word), hi.eq(end)]
+            with m.Else():
+                m.d.sync += [lo.eq(Mux(word < lo, word, lo)), hi.eq(Mux(end > hi, end, hi))]
+        target = Mux(beats_left == 0, word, burst_word)
+        return bus.write & ~bus.waitrequest & (waiting != 0) & (target >= lo) & (target <= hi)
 
     def _answer(self, m, store, queue, rnd, now, word_bits):
         """Read bursts answered in order, no earlier than their due cycle."""
@@ -130,7 +151,7 @@ class AvalonMemoryModel(wiring.Component):
             with m.Else():
                 m.d.sync += sent.eq(sent + 1)
 
-    def _police(self, m, beats_left, burst_count, shift):
+    def _police(self, m, beats_left, burst_count, shift, hazard):
         p, bus = self.params, self.bus
         held = Signal()
         now = Cat(bus.read, bus.write, bus.address, bus.burstcount,
@@ -142,7 +163,7 @@ class AvalonMemoryModel(wiring.Component):
             m.d.sync += start.eq(bus.address)
         moved = bus.write & (beats_left != 0) & ((bus.address != start) |
                                                  (bus.burstcount != burst_count))
-        bad = ((bus.read & bus.write) | (held & (now != before)) | moved |
+        bad = ((bus.read & bus.write) | (held & (now != before)) | moved | hazard |
                ((bus.read | bus.write) & (beats_left == 0) &
                 ((bus.burstcount == 0) | (bus.burstcount > p.mem_burst) |
                  (bus.address[:shift] != 0 if shift else 0))) |

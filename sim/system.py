@@ -99,7 +99,8 @@ def system_case(params, dictionary, model, frames, groups, *, idle=0.0,
     frame's last row, so that its frame is counted by then).
 
     `frames` = [frame or (frame, cut)]: a frame cut after `cut` pixels of its
-    first row is malformed and stores nothing (no group for it). Expected:
+    first row is malformed and stores no row (its group is all OUT_OF_FRAME:
+    docs/spec.md section 10). Expected:
     extract_pfv -> model.store.group_results -> model.likelihoods / labels.
     """
     from ..model import extract_pfv
@@ -128,10 +129,14 @@ def system_case(params, dictionary, model, frames, groups, *, idle=0.0,
         inputs += [("video", w, start) for w in _beats(params, image, cut=cut)]
         if cut is None:
             good.append(extract_pfv(image, dictionary, params))
-        else:
+        elif cut < image.shape[1]:
+            good.append(np.zeros((0, image.shape[1], -(-params.num_fields // 8)), np.uint8))
             errors += 1
+        else:
+            raise ValueError(f"cut = {cut} is out of range: allowed 0..{image.shape[1] - 1} "
+                             f"(within the first row)")
     if len(groups) != len(good):
-        raise ValueError(f"{len(groups)} request groups for {len(good)} well-formed frames")
+        raise ValueError(f"{len(groups)} request groups for {len(good)} frames")
 
     req, res = core_request_layout(params), core_result_layout(params)
     expected, tag = [], 0
@@ -153,7 +158,7 @@ def system_case(params, dictionary, model, frames, groups, *, idle=0.0,
     bad_requests = sum(int((c != 0).sum()) for _, c in group_results(good, groups, params))
     inputs += [read(name, "results") for name in
                ("FRAME_COUNT", "VIDEO_ERROR_COUNT", "REQUEST_ERROR_COUNT")]
-    answers = [0x42524643, len(good), errors, bad_requests]
+    answers = [0x42524643, len(good) - errors, errors, bad_requests]
     budget = len(inputs) * 4 + sum(len(g) for g in groups) * (
         params.num_classes * params.feature_len + 6000) + 20 * params.frame_words
     config = BenchConfig(inputs=inputs, outputs={"results": len(expected), "csr_data": 4},

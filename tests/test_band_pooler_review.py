@@ -335,16 +335,16 @@ def test_smaller_frame_after_larger_in_same_buffer(volume):
     _run(SMALL, frames, groups, seed=14)
 
 
-def test_memory_model_read_returns_data_as_of_its_command():
+def test_memory_model_flags_a_write_into_a_pending_read():
     """Avalon-MM: commands take effect in order; a read accepted before a write
-    must return the old data. A model that reads its store only when it answers
-    (latency cycles later) returns the newer data, and so would hide a master that
-    reads a line before its writes are through."""
+    must return the old data. The model answers from its store as it is when it
+    answers, so it counts such a write as a violation instead of hiding it."""
     async def script(ctx, bus):
         await _command(ctx, bus, write=1, address=0, count=1, data=11)
         await _command(ctx, bus, read=1, address=0, count=1)
         await _command(ctx, bus, write=1, address=0, count=1, data=22)
-    assert _drive(script, MemoryTiming(latency=8, seed=9)) == (0, [11])
+    violations, _ = _drive(script, MemoryTiming(latency=8, seed=9))
+    assert violations == 1
 
 
 @pytest.mark.parametrize("fields", [13, 33])

@@ -35,6 +35,7 @@ def test_frames_through_the_core(camera):
     p = SMALL
     frames = [camera[100:124, 200:232], (camera[:20, :28], 10), camera[300:320, 50:78]]
     groups = [_windows((24, 32), 12, 6) + [[0, 0, 24, 3], [5, 5, 3, 9]] + [[8, 0, 23, 15]],
+              [[0, 0, 3, 3], [2, 2, 9, 9]],            # the malformed frame: out of frame
               _windows((20, 28), 8, 6) + [[0, 0, 19, 27], [4, 4, 19, 11]]]
     case = system_case(p, learned_dictionary(p), _model(p, 1), frames, groups, idle=0.1,
                        backpressure=0.2, seed=3)

@@ -1,0 +1,35 @@
+"""The core's Verilog: Verilator's lint passes with the documented waivers, Icarus compiles it."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from brfcore import CoreParams
+from brfcore.hdl.core import Core
+from brfcore.sim.cocotb_run import emit_verilog
+
+# Amaranth's output: widths of constants and intermediate sums (WIDTH), unused
+# bits of wide intermediate values (UNUSEDSIGNAL), case statements with a
+# default assignment before them (CASEINCOMPLETE), one file of many modules
+# (DECLFILENAME).
+WAIVERS = ["-Wno-WIDTH", "-Wno-UNUSEDSIGNAL", "-Wno-CASEINCOMPLETE", "-Wno-DECLFILENAME"]
+PARAMS = CoreParams(max_width=64, max_height=48, num_fields=16, num_classes=4, max_quadrant=8,
+                    request_depth=32)
+
+
+def _tool(name):
+    exe = Path(sys.executable).parent / name
+    return str(exe) if exe.exists() else name
+
+
+def test_lint_and_compile(tmp_path):
+    source = tmp_path / "brfcore_core.v"
+    source.write_text(emit_verilog(Core(PARAMS), "brfcore_core"))
+    lint = subprocess.run([_tool("verilator"), "--lint-only", "-Wall", *WAIVERS,
+                           "--top-module", "brfcore_core", str(source)],
+                          capture_output=True, text=True)
+    assert lint.returncode == 0 and "%Warning" not in lint.stderr, lint.stderr[-3000:]
+    icarus = subprocess.run(["iverilog", "-g2012", "-s", "brfcore_core", "-o",
+                             str(tmp_path / "core.vvp"), str(source)],
+                            capture_output=True, text=True)
+    assert icarus.returncode == 0, icarus.stderr[-3000:]
