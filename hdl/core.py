@@ -15,8 +15,10 @@ its request came from. Requests come in groups, one per frame
 
 CONTROL.ENABLE (reset 0) lets video in; until then the video input holds its
 source. COMMAND.SOFT_RESET resets the datapath (extractor, PFV store,
-classifier, their counters) for one cycle; the loaded dictionary, class
-matrix and row count stay (they are configuration), the registers stay, and
+classifier, their counters) for one cycle, at any time: AvalonResetGuard
+finishes the external-memory transaction under way and swallows the answers
+of reads from before; the loaded dictionary, class matrix and row count stay
+(they are configuration), the registers stay, and
 video pixels still in the crossing FIFO are dropped up to the next frame
 start (counted once as NO_SOF). Legal: everything CoreParams allows with
 pixel_bits >= 4 (the Avalon-ST Video type nibble).
@@ -27,7 +29,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..registers import RegisterMap
-from .avalon import avalon_master_signature
+from .avalon import AvalonResetGuard, avalon_master_signature
 from .csr import TAG, ControlStatus, avalon_mm_signature
 from .extractor import FeatureExtractor
 from .region_classifier import RegionClassifier, region_request_layout, region_result_layout
@@ -88,7 +90,10 @@ class Core(wiring.Component):
         wiring.connect(m, extract.status, csr.video)
         wiring.connect(m, csr.dictionary, extract.load)
         wiring.connect(m, csr.classes, regions.load)
-        wiring.connect(m, regions.mem, wiring.flipped(self.mem))
+        m.submodules.mem_guard = guard = AvalonResetGuard(p)     # outside the reset
+        wiring.connect(m, regions.mem, guard.master)
+        wiring.connect(m, guard.bus, wiring.flipped(self.mem))
+        m.d.comb += guard.reset.eq(csr.control.soft_reset)
         wiring.connect(m, extract.o, regions.pfv)
 
         enable = csr.control.enable

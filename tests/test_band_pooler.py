@@ -2,15 +2,19 @@
 
 import numpy as np
 import pytest
-from amaranth.hdl import unsigned
+from amaranth.hdl import Module, ResetInserter, unsigned
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
 
 from brfcore import CoreParams
 from brfcore.model import extract_pfv
 from brfcore.model.pool import check_requests
 from brfcore.model.store import band_schedule
 from brfcore.model.store import _summer_cycles as request_cycles
-from brfcore.sim.cases import band_case, run_case
-from brfcore.sim.memory_model import BandPoolerBench, MemoryTiming
+from brfcore.hdl.avalon import AvalonResetGuard
+from brfcore.hdl.band_pooler import BandPooler
+from brfcore.sim.cases import band_case, pfv_items, run_case
+from brfcore.sim.memory_model import AvalonMemoryModel, BandPoolerBench, MemoryTiming
 
 from conftest import assert_matches, learned_dictionary
 
@@ -121,3 +125,47 @@ def test_verilog_at_k_100(camera, dictionary, simulator):
               [[r, c, r + 15, c + 15] for r in range(0, 17, 8) for c in range(0, 25, 8)]]
     _run(p, [volume, volume[::-1].copy()], groups, simulator=simulator, idle=0.2,
          backpressure=0.2, seed=8)
+
+
+class _ResetBench(wiring.Component):
+    """BandPooler reset by a transfer on `reset`, behind AvalonResetGuard, on the memory model."""
+
+    def __init__(self, params, timing):
+        self.params, self.timing = params, timing
+        self.dut = BandPooler(params, tag=unsigned(8))
+        members = dict(self.dut.signature.members)
+        del members["mem"]
+        super().__init__(members | {"reset": In(stream.Signature(1)), "violations": Out(32)})
+
+    def elaborate(self, platform):
+        m = Module()
+        p = self.params
+        m.submodules.dut = ResetInserter({"sync": self.reset.valid})(self.dut)
+        m.submodules.guard = guard = AvalonResetGuard(p)
+        m.submodules.memory = memory = AvalonMemoryModel(p, 2 * p.frame_words, self.timing)
+        wiring.connect(m, self.dut.mem, guard.master)
+        wiring.connect(m, guard.bus, memory.bus)
+        m.d.comb += [guard.reset.eq(self.reset.valid), self.reset.ready.eq(1),
+                     self.violations.eq(memory.violations), self.groups.eq(self.dut.groups),
+                     self.level.eq(self.dut.level)]
+        for name in ("pfv", "i"):
+            wiring.connect(m, wiring.flipped(getattr(self, name)), getattr(self.dut, name))
+        wiring.connect(m, self.dut.o, wiring.flipped(self.o))
+        return m
+
+
+@pytest.mark.parametrize("at", [40, 333, 517, 800, 1201])
+def test_reset_at_any_cycle(volume, at):
+    """A reset in the middle of a frame's writes and of the band's reads: the
+    bus stays legal (held commands and cut bursts finished, stale read words
+    swallowed), and the next frame and its group are served exactly."""
+    late = at + 200
+    case = band_case(SMALL, [volume[::-1].copy()], [np.concatenate([WINDOWS, BAD])])
+    items = case.config.inputs
+    first = pfv_items(SMALL, volume)                     # the frame the reset cuts
+    case.config.inputs = ([("pfv", w) for w in first] + [("reset", 1, at)] +
+                          [(port, w, late) for port, w, *_ in items])
+    timing = MemoryTiming(wait=50, latency=7, spread=7, gap=30, seed=at)
+    result = run_case(case, _ResetBench(SMALL, timing), "amaranth")
+    assert_matches(case, result)
+    assert result.input_cycles[len(first)] == at          # the reset came when asked
