@@ -90,13 +90,17 @@ def _beats(params, frame, *, cut=None):
             .as_value().value for b in beats]
 
 
-def system_case(params, dictionary, model, frames, groups, *, idle=0.0,
+def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idle=0.0,
                 backpressure=0.0, seed=0):
     """A full run: the dictionary and the class matrix loaded through the
     registers, CONTROL.ENABLE, the frames as Avalon-ST Video, one group of
     requests per well-formed frame through the request sink, and once every
     result has come the status read back (the last group should reach the
     frame's last row, so that its frame is counted by then).
+
+    `reset_at`: COMMAND.SOFT_RESET on that cycle, in the middle of frames[0]
+    (which then has no group and counts once as a NO_SOF error: its pixels
+    after the reset); the other frames and the requests come 200 cycles later.
 
     `frames` = [frame or (frame, cut)]: a frame cut after `cut` pixels of its
     first row is malformed and stores no row (its group is all OUT_OF_FRAME:
@@ -122,8 +126,17 @@ def system_case(params, dictionary, model, frames, groups, *, idle=0.0,
     setup += [(rmap.offset("CONTROL"), rmap.encode("CONTROL", ENABLE=1))]
     inputs = [write(a, w) for a, w in setup] + [read("ID_MAGIC")]
     start = 2 * len(setup) + 100                   # video and requests after the loads
+    errors = 0
+    if reset_at is not None:
+        if reset_at < start + 50:
+            raise ValueError(f"reset_at = {reset_at} is out of range: allowed from "
+                             f"{start + 50} (after the loads and the frame's start)")
+        inputs += [("video", w, start) for w in _beats(params, frames[0])]
+        inputs.append(write(rmap.offset("COMMAND"), rmap.encode("COMMAND", SOFT_RESET=1))
+                      + (reset_at,))
+        frames, start, errors = frames[1:], reset_at + 200, 1
 
-    good, errors = [], 0
+    good = []
     for frame in frames:
         image, cut = frame if isinstance(frame, tuple) else (frame, None)
         inputs += [("video", w, start) for w in _beats(params, image, cut=cut)]
@@ -158,7 +171,8 @@ def system_case(params, dictionary, model, frames, groups, *, idle=0.0,
     bad_requests = sum(int((c != 0).sum()) for _, c in group_results(good, groups, params))
     inputs += [read(name, "results") for name in
                ("FRAME_COUNT", "VIDEO_ERROR_COUNT", "REQUEST_ERROR_COUNT")]
-    answers = [0x42524643, len(good) - errors, errors, bad_requests]
+    cut_frames = errors - (reset_at is not None)
+    answers = [0x42524643, len(good) - cut_frames, errors, bad_requests]
     budget = len(inputs) * 4 + sum(len(g) for g in groups) * (
         params.num_classes * params.feature_len + 6000) + 20 * params.frame_words
     config = BenchConfig(inputs=inputs, outputs={"results": len(expected), "csr_data": 4},

@@ -41,3 +41,35 @@ def test_frames_through_the_core(camera):
                        backpressure=0.2, seed=3)
     dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=6, spread=7, gap=20))
     assert_matches(case, run_case(case, dut, "amaranth"))
+
+
+def test_soft_reset_in_mid_frame(camera):
+    """A soft reset while a frame streams in and its PFVs are being written:
+    the next frame and its requests are served exactly, nothing hangs, the
+    leftover pixels count once as a video error."""
+    p = SMALL
+    frames = [camera[200:224, 100:132], camera[100:124, 200:232]]
+    groups = [_windows((24, 32), 12, 4) + [[0, 0, 23, 15], [3, 3, 2, 2]]]
+    dictionary, model = learned_dictionary(p), _model(p, 2)
+    probe = system_case(p, dictionary, model, frames[1:], groups)
+    video_start = next(item[2] for item in probe.config.inputs if item[0] == "video")
+    case = system_case(p, dictionary, model, frames, groups, reset_at=video_start + 500,
+                       backpressure=0.1, seed=5)
+    dut = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=3))
+    assert_matches(case, run_case(case, dut, "amaranth"))
+
+
+@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
+def test_core_in_verilog(camera, simulator):
+    """The emitted core at K = 100: loads through the registers, two frames,
+    detection windows and bad requests, random memory timing."""
+    from brfcore.model import default_dictionary
+    p = CoreParams(max_width=40, max_height=32, max_quadrant=8, band_lines=20, mem_burst=8,
+                   mem_pending=4, request_depth=32, num_classes=4)
+    frames = [camera[300:332, 100:140], camera[50:74, 60:100]]
+    groups = [_windows((32, 40), 16, 8) + [[0, 0, 31, 9], [9, 9, 8, 8]],
+              _windows((24, 40), 12, 6)[:6] + [[12, 0, 23, 39]]]
+    case = system_case(p, default_dictionary(), _model(p, 3), frames, groups, idle=0.1,
+                       backpressure=0.2, seed=6)
+    dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20))
+    assert_matches(case, run_case(case, dut, simulator))
