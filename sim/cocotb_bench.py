@@ -42,6 +42,15 @@ class _CocotbIO:
     async def end_cycle(self):
         pass
 
+    async def skip_until_valid(self, ports, max_cycles):
+        """At a falling edge: run until one of the ports' valid is up at a
+        falling edge (or max_cycles pass); the cycles skipped."""
+        start = get_sim_time("ns")
+        edges = [RisingEdge(self._handle(port, "valid")) for port in ports]
+        await First(*edges, Timer(max_cycles * 10, "ns"))
+        await FallingEdge(self.dut.clk)
+        return int((get_sim_time("ns") - start) // 10)
+
     async def wait_until(self, port, member, max_cycles):
         # one trigger, not a Python step per cycle: the simulator runs natively
         start = get_sim_time("ns")

@@ -74,6 +74,11 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=None):
     _environment()
     from cocotb_tools.runner import get_runner
     text = emit_verilog(component, name)
+    if simulator == "icarus":
+        # Icarus runs an `always @*` process only once one of its inputs changes,
+        # so a process whose inputs keep their initial values stays X (and an X
+        # enable poisons the counters it feeds); `always_comb` runs at time 0.
+        text = text.replace("always @*", "always_comb")
     key = hashlib.sha256(f"{simulator}\0{bool(waves)}\0{name}\0{text}".encode()).hexdigest()[:16]
     build_dir = _build_root() / f"{simulator}-{name}-{key}"
     build_dir.mkdir(parents=True, exist_ok=True)

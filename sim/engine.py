@@ -94,6 +94,15 @@ class _Lane:
                 self.offered, self.next = n, self.next + 1
         return self.offered
 
+    def quiet(self, inputs):
+        """Nothing offered, and nothing to offer before an output arrives."""
+        if self.offered is not None:
+            return False
+        if self.next == len(self.items):
+            return True
+        item = inputs[self.items[self.next]]
+        return len(item) > 2 and isinstance(item[2], str)
+
     def taken(self, n):
         if self.offered == n:
             self.offered = None
@@ -162,8 +171,16 @@ async def run_bench(io, config):
     accepted = [None] * len(inputs)
     done_at = None
     waiting = {}                          # output port -> payload offered, not taken
-    for cycle in range(config.max_cycles):
+    cycle = -1
+    while cycle + 1 < config.max_cycles:
+        cycle += 1
         await io.begin_cycle()
+        if done_at is None and not waiting and not config.backpressure and \
+                hasattr(io, "skip_until_valid") and all(lane.quiet(inputs) for lane in lanes):
+            # nothing to drive until an output comes: let the simulator run freely
+            if not any(io.get(p, "valid") for p in config.outputs):
+                cycle += await io.skip_until_valid(list(config.outputs),
+                                                   config.max_cycles - cycle - 1)
         offers = {}
         finished = {p for p, n in config.outputs.items() if len(result.outputs[p]) >= n}
         for lane in lanes:
