@@ -34,7 +34,8 @@ from .model.store import group_results
 from .params import CoreParams
 
 __all__ = ["BACKENDS", "open_core", "FrameResult", "RunStats", "HardwareMismatch",
-           "CoreDriver", "ModelCore", "SimulatedCore", "first_difference"]
+           "CoreDriver", "ModelCore", "SimulatedCore", "HardwareRun", "first_difference",
+           "model_results"]
 
 BACKENDS = ("model", "amaranth", "icarus", "verilator")
 
@@ -131,6 +132,8 @@ class CoreDriver:
         if len(groups) != len(frames):
             raise ValueError(f"{len(groups)} request arrays for {len(frames)} frames: "
                              f"allowed one per frame (an empty one for no request)")
+        if not frames:
+            return []
         return self._run(frames, groups, _check_wants(want_fv, groups))
 
     def _check_frame(self, n, frame):
