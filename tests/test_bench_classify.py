@@ -1,0 +1,243 @@
+"""brfcore.bench_classify on tiny synthetic archives in the layouts of the shared data.
+
+Two classes a classifier must tell apart: "smooth" (blurred noise: blobs of
+about six pixels, plus faint noise) and "rough" (2 x 2 cells of random grey). No test reads ../shared/data.
+"""
+
+import io
+import json
+import math
+import zipfile
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from brfcore import bench_classify as bc
+from brfcore.model.images import to_grey
+
+CLASSES = ("rough", "smooth")
+
+
+def texture(cls, h, w, rng):
+    """A (h, w) uint8 image of class "smooth" or "rough"."""
+    if cls == "smooth":                                 # isotropic blobs of ~6 pixels
+        from scipy.ndimage import gaussian_filter
+        blobs = gaussian_filter(rng.normal(0, 1, (h, w)), 2.5, mode="wrap")
+        img = 128 + 70 * blobs / blobs.std() + rng.normal(0, 2, (h, w))
+    else:                                               # 2x2 cells of random grey
+        cells = rng.integers(40, 216, (h // 2 + 1, w // 2 + 1))
+        img = np.kron(cells, np.ones((2, 2)))[:h, :w] + rng.normal(0, 6, (h, w))
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def _encode(array, fmt, rgb):
+    img = Image.fromarray(np.stack([array, array // 2, 255 - array], axis=-1) if rgb else array)
+    buf = io.BytesIO()
+    img.save(buf, format=fmt, **({"quality": 95} if fmt == "JPEG" else {}))
+    return buf.getvalue()
+
+
+def make_cifar(path, per_class=(30, 15), seed=0):
+    """A CIFAR-10-layout zip: train/<class>/NNNN.jpg, test/<class>/NNNN.jpg, RGB 32x32."""
+    rng = np.random.default_rng(seed)
+    with zipfile.ZipFile(path, "w") as z:
+        for split, count in zip(("train", "test"), per_class):
+            z.writestr(f"{split}/", b"")
+            for cls in CLASSES:
+                z.writestr(f"{split}/{cls}/", b"")
+                for i in range(count):
+                    z.writestr(f"{split}/{cls}/{i:04d}.jpg",
+                               _encode(texture(cls, 32, 32, rng), "JPEG", rgb=True))
+    return path
+
+
+def make_kth(path, per_class=16, seed=1):
+    """A KTH-TIPS-layout zip: KTH_TIPS_GRAY/<class>/*.png, grey, two image sizes."""
+    rng = np.random.default_rng(seed)
+    with zipfile.ZipFile(path, "w") as z:
+        for cls in CLASSES:
+            for i in range(per_class):
+                h, w = (40, 40) if i % 4 else (34, 46)
+                z.writestr(f"KTH_TIPS_GRAY/{cls}/{i}-scale_{i % 9}_grey.png",
+                           _encode(texture(cls, h, w, rng), "PNG", rgb=False))
+    return path
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    (root / "classification").mkdir()
+    make_cifar(root / "classification" / bc.CIFAR_ZIP)
+    make_kth(root / "classification" / bc.KTH_ZIP)
+    return root
+
+
+# -- readers ---------------------------------------------------------------------------
+def test_read_cifar_balanced_grey_deterministic(data_dir):
+    path = bc.find_archive(data_dir, bc.CIFAR_ZIP)
+    images, labels, classes = bc.read_cifar(path, "train", 21, seed=3)
+    assert classes == list(CLASSES)
+    assert images.shape == (21, 32, 32) and images.dtype == np.uint8
+    assert np.bincount(labels).tolist() == [11, 10]
+    assert (np.diff(labels) >= 0).all()
+    again, labels2, _ = bc.read_cifar(path, "train", 21, seed=3)
+    assert (again == images).all() and (labels2 == labels).all()
+    other, _, _ = bc.read_cifar(path, "train", 21, seed=4)
+    assert (other != images).any()
+    # the greyscale of the decoded RGB file, by the project's to_grey
+    with zipfile.ZipFile(path) as z:
+        members = sorted(n for n in z.namelist() if n.startswith("train/rough/") and n[-1] != "/")
+        decoded = [to_grey(np.asarray(Image.open(io.BytesIO(z.read(n))).convert("RGB")))
+                   for n in members]
+    assert any((d == images[0]).all() for d in decoded)
+    assert not (images[0] == images[0][0, 0]).all()
+
+
+def test_read_cifar_test_split_and_limits(data_dir):
+    path = bc.find_archive(data_dir, bc.CIFAR_ZIP)
+    images, labels, _ = bc.read_cifar(path, "test", 30)
+    assert images.shape == (30, 32, 32) and np.bincount(labels).tolist() == [15, 15]
+    with pytest.raises(ValueError, match="class 'rough' holds 15, allowed up to 30"):
+        bc.read_cifar(path, "test", 31)
+    with pytest.raises(ValueError, match="split = 'val'"):
+        bc.read_cifar(path, "val", 2)
+
+
+def test_read_kth_keeps_sizes(data_dir):
+    images, labels, classes = bc.read_kth(bc.find_archive(data_dir, bc.KTH_ZIP))
+    assert classes == list(CLASSES) and np.bincount(labels).tolist() == [16, 16]
+    assert {img.shape for img in images} == {(40, 40), (46, 34)} or \
+        {img.shape for img in images} == {(40, 40), (34, 46)}
+    assert all(img.dtype == np.uint8 and img.ndim == 2 for img in images)
+
+
+def test_missing_archive_says_what_is_expected_where(tmp_path, capsys):
+    with pytest.raises(FileNotFoundError) as err:
+        bc.find_archive(tmp_path, bc.CIFAR_ZIP)
+    message = str(err.value)
+    assert str(tmp_path / "classification" / bc.CIFAR_ZIP) in message
+    assert "--data" in message
+    assert bc.main(["--data", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert f"error: {bc.CIFAR_ZIP} not found" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_archive_found_in_data_dir_itself(tmp_path):
+    make_kth(tmp_path / bc.KTH_ZIP, per_class=1)
+    assert bc.find_archive(tmp_path, bc.KTH_ZIP) == tmp_path / bc.KTH_ZIP
+
+
+def test_wrong_layout_and_not_a_zip(tmp_path):
+    wrong = tmp_path / "wrong.zip"
+    with zipfile.ZipFile(wrong, "w") as z:
+        z.writestr("cifar/train/cat/0001.jpg", _encode(np.zeros((32, 32), np.uint8), "JPEG", False))
+    with pytest.raises(ValueError, match=r"no train/<class>/\*\.jpg images: expected the layout"):
+        bc.read_cifar(wrong, "train", 1)
+    with pytest.raises(ValueError, match=r"KTH_TIPS_GRAY/<class>/\*\.png"):
+        bc.read_kth(wrong)
+    text = tmp_path / "text.zip"
+    text.write_text("not a zip")
+    with pytest.raises(ValueError, match="is not a zip archive"):
+        bc.read_kth(text)
+
+
+# -- LBP quadrant features ---------------------------------------------------------------
+def loop_lbp_code(img, r, c, points=8, radius=1):
+    """Rotation-invariant uniform LBP of one pixel: bilinear samples on the circle."""
+    center = float(img[r, c])
+    bits = []
+    for p in range(points):
+        y = r - radius * math.sin(2 * math.pi * p / points)
+        x = c + radius * math.cos(2 * math.pi * p / points)
+        y, x = round(y, 5), round(x, 5)
+        y0, x0 = math.floor(y), math.floor(x)
+        fy, fx = y - y0, x - x0
+        v = sum(float(img[y0 + dy, x0 + dx]) * (fy if dy else 1 - fy) * (fx if dx else 1 - fx)
+                for dy in (0, 1) for dx in (0, 1) if y0 + dy < img.shape[0] and x0 + dx < img.shape[1])
+        bits.append(v >= center)
+    changes = sum(bits[p] != bits[p - 1] for p in range(points))
+    return sum(bits) if changes <= 2 else points + 1
+
+
+def loop_lbp_features(img):
+    h, w = img.shape
+    out = np.zeros(4 * bc.LBP_BINS, np.int64)
+    for r in range(1, h - 1):
+        for c in range(1, w - 1):
+            q = 2 * (r >= h // 2) + (c >= w // 2)
+            out[q * bc.LBP_BINS + loop_lbp_code(img, r, c)] += 1
+    return out
+
+
+@pytest.mark.parametrize("shape", [(12, 12), (9, 14), (15, 8)])
+def test_lbp_quadrant_features_equal_a_direct_computation(shape):
+    rng = np.random.default_rng(sum(shape))
+    images = [rng.integers(0, 256, shape, dtype=np.uint8),
+              texture("smooth", *shape, rng), texture("rough", *shape, rng)]
+    feats = bc.lbp_quadrant_features(images)
+    assert feats.shape == (3, 40)
+    for img, f in zip(images, feats):
+        assert f.tolist() == loop_lbp_features(img).tolist()
+        assert f.reshape(4, -1).sum(axis=1).tolist() == bc.lbp_pixel_counts(shape).tolist()
+
+
+def test_lbp_of_a_flat_image_is_all_code_p():
+    feats = bc.lbp_quadrant_features([np.full((10, 7), 77, np.uint8)]).reshape(4, -1)
+    assert (feats[:, :bc.LBP_POINTS] == 0).all() and (feats[:, bc.LBP_POINTS + 1] == 0).all()
+    assert feats[:, bc.LBP_POINTS].tolist() == bc.lbp_pixel_counts((10, 7)).tolist()
+
+
+@pytest.mark.parametrize("shape,size", [((32, 32), 4), ((9, 14), 4), ((11, 10), 3), ((8, 9), 5)])
+def test_quadrant_pixel_counts_match_the_encoders(shape, size):
+    """Binary 2 with fields that every patch activates counts each quadrant's patches."""
+    from brfcore import CoreParams
+    from brfcore.model.dictionary import Dictionary
+    from brfcore.model.variants import encode_binary1
+    params = CoreParams(num_fields=2, patch_size=size)
+    # two complementary fields: DV_0 + DV_1 = T, so binary1 gives |DV_0 - DV_1| / 2 per patch
+    t = size * size
+    fields = Dictionary(size, np.array([0, (1 << t) - 1], np.uint64))
+    flat = np.full((1,) + shape, 9, np.uint8)          # every code all ones: DV = (T, 0)
+    fv = encode_binary1(flat, fields, params).reshape(4, 2)
+    assert (fv[:, 1] * 2 / t).tolist() == bc.quadrant_pixel_counts(shape, size).tolist()
+
+
+# -- end to end --------------------------------------------------------------------------
+def test_pipeline_end_to_end(data_dir, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["--data", str(data_dir), "--out", str(out), "--train", "60", "--test", "30",
+            "--ks", "8,16", "--patches", "3000", "--json"]
+    assert bc.main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert json.loads((out / "classify.json").read_text()) == doc
+    assert (out / "classify.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(doc["cifar10"]) == {"real", "binary1", "binary2"}
+    for variant, row in doc["cifar10"].items():
+        assert set(row) == {"8", "16"}
+        for k, acc in row.items():
+            assert acc >= 0.8, (variant, k, acc)           # chance is 0.5
+    assert set(doc["lbp"]) == {"cifar10", "kth_tips"}
+    for name, row in doc["lbp"].items():
+        assert row["features"] == 40
+        assert row["lbp"] >= 0.8 and row["brf"] >= 0.8, (name, row)
+    assert doc["samples"]["cifar10"]["train"] == 60 and doc["samples"]["kth_tips"]["images"] == 32
+    assert doc["paper"]["fig5"]["axis_range"] == [0.45, 0.70]
+    assert doc["seconds"] > 0
+
+
+def test_run_is_deterministic_and_validates(data_dir):
+    kwargs = dict(ks=(4,), train=20, test=10, patches=1000, lbp=False, out_dir=None)
+    first = bc.run(data_dir, seed=5, **kwargs)
+    second = bc.run(data_dir, seed=5, **kwargs)
+    assert first["cifar10"] == second["cifar10"]
+    assert _without_seconds(first) == _without_seconds(second)
+    with pytest.raises(ValueError, match="patches = 3 is fewer than K = 4"):
+        bc.run(data_dir, ks=(4,), train=20, test=10, patches=3, lbp=False, out_dir=None)
+    with pytest.raises(ValueError, match="train = 1 is out of range"):
+        bc.run(data_dir, train=1, out_dir=None)
+
+
+def _without_seconds(doc):
+    return {v: {k: {n: x for n, x in r.items() if "seconds" not in n} for k, r in rows.items()}
+            for v, rows in doc["details"]["cifar10"].items()}
