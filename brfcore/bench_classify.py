@@ -450,7 +450,7 @@ def plot_results(doc, path):
     ax.set_ylabel("Accuracy (%)")
     n = doc["samples"]["cifar10"]
     ax.set_title(f"CIFAR-10 grey ({n['train']} train / {n['test']} test)")
-    ax.legend(loc="lower right")
+    ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     if panels == 2:
         ax = axes[0][1]
@@ -463,8 +463,9 @@ def plot_results(doc, path):
             ax.bar_label(bars, fmt="%.1f", fontsize=8)
         ax.set_xticks(x, [f"{d} ({doc['lbp'][d]['features']})" for d in names])
         ax.set_ylabel("Accuracy (%)")
+        ax.set_ylim(0, 110)
         ax.set_title("LBP vs binary RF network, same features")
-        ax.legend(loc="lower right")
+        ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
