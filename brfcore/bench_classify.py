@@ -190,7 +190,8 @@ def read_kth(path):
 def lbp_codes(image, points=LBP_POINTS, radius=LBP_RADIUS):
     """Rotation-invariant uniform LBP codes (0..P+1) of a greyscale image (scikit-image)."""
     from skimage.feature import local_binary_pattern
-    return local_binary_pattern(np.asarray(image), points, radius, method="uniform").astype(np.int64)
+    codes = local_binary_pattern(np.asarray(image), points, radius, method="uniform")
+    return codes.astype(np.int64)
 
 
 def _lbp_margin(radius):

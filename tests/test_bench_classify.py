@@ -1,7 +1,8 @@
 """brfcore.bench_classify on tiny synthetic archives in the layouts of the shared data.
 
 Two classes a classifier must tell apart: "smooth" (blurred noise: blobs of
-about six pixels, plus faint noise) and "rough" (2 x 2 cells of random grey). No test reads ../shared/data.
+about six pixels, plus faint noise) and "rough" (2 x 2 cells of random grey).
+No test reads ../shared/data.
 """
 
 import io
@@ -107,8 +108,7 @@ def test_read_cifar_test_split_and_limits(data_dir):
 def test_read_kth_keeps_sizes(data_dir):
     images, labels, classes = bc.read_kth(bc.find_archive(data_dir, bc.KTH_ZIP))
     assert classes == list(CLASSES) and np.bincount(labels).tolist() == [16, 16]
-    assert {img.shape for img in images} == {(40, 40), (46, 34)} or \
-        {img.shape for img in images} == {(40, 40), (34, 46)}
+    assert {img.shape for img in images} == {(40, 40), (34, 46)}
     assert all(img.dtype == np.uint8 and img.ndim == 2 for img in images)
 
 
@@ -154,7 +154,8 @@ def loop_lbp_code(img, r, c, points=8, radius=1):
         y0, x0 = math.floor(y), math.floor(x)
         fy, fx = y - y0, x - x0
         v = sum(float(img[y0 + dy, x0 + dx]) * (fy if dy else 1 - fy) * (fx if dx else 1 - fx)
-                for dy in (0, 1) for dx in (0, 1) if y0 + dy < img.shape[0] and x0 + dx < img.shape[1])
+                for dy in (0, 1) for dx in (0, 1)
+                if y0 + dy < img.shape[0] and x0 + dx < img.shape[1])
         bits.append(v >= center)
     changes = sum(bits[p] != bits[p - 1] for p in range(points))
     return sum(bits) if changes <= 2 else points + 1
@@ -190,15 +191,14 @@ def test_lbp_of_a_flat_image_is_all_code_p():
 
 @pytest.mark.parametrize("shape,size", [((32, 32), 4), ((9, 14), 4), ((11, 10), 3), ((8, 9), 5)])
 def test_quadrant_pixel_counts_match_the_encoders(shape, size):
-    """Binary 2 with fields that every patch activates counts each quadrant's patches."""
+    """Binary 1 with two complementary fields weighs each patch of a flat image T/2."""
     from brfcore import CoreParams
     from brfcore.model.dictionary import Dictionary
     from brfcore.model.variants import encode_binary1
     params = CoreParams(num_fields=2, patch_size=size)
-    # two complementary fields: DV_0 + DV_1 = T, so binary1 gives |DV_0 - DV_1| / 2 per patch
     t = size * size
     fields = Dictionary(size, np.array([0, (1 << t) - 1], np.uint64))
-    flat = np.full((1,) + shape, 9, np.uint8)          # every code all ones: DV = (T, 0)
+    flat = np.full((1,) + shape, 9, np.uint8)   # every code all ones: DV = (T, 0), f = (0, T/2)
     fv = encode_binary1(flat, fields, params).reshape(4, 2)
     assert (fv[:, 1] * 2 / t).tolist() == bc.quadrant_pixel_counts(shape, size).tolist()
 
