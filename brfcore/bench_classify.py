@@ -503,9 +503,22 @@ def add_arguments(p):
 
 
 def run_from_args(args):
-    """Run from parsed add_arguments() options; returns the document."""
-    return run(args.data, ks=args.ks, train=args.train, test=args.test, seed=args.seed,
-               out_dir=args.out, patches=args.patches, lbp=not args.no_lbp, verbose=True)
+    """Run from parsed options; returns the document.
+
+    Only `data` is needed: `out`, `train`, `test`, `ks`, `patches`, `seed` and
+    `no_lbp` default as in add_arguments() when the parser lacks them, so a
+    shared `brfcore bench` parser need only add the options it wants.
+    """
+    data = getattr(args, "data", None)
+    if data is None:
+        raise ValueError(f"bench classify needs --data DIR: the folder holding "
+                         f"classification/{CIFAR_ZIP} and classification/{KTH_ZIP}")
+    return run(data, ks=getattr(args, "ks", None) or (100, 200, 400),
+               train=getattr(args, "train", DEFAULT_TRAIN),
+               test=getattr(args, "test", DEFAULT_TEST), seed=getattr(args, "seed", 0),
+               out_dir=getattr(args, "out", "build/bench/classify"),
+               patches=getattr(args, "patches", DEFAULT_PATCHES),
+               lbp=not getattr(args, "no_lbp", False), verbose=True)
 
 
 def format_table(doc):

@@ -123,6 +123,12 @@ def test_missing_archive_says_what_is_expected_where(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_run_from_args_needs_data():
+    import argparse
+    with pytest.raises(ValueError, match="bench classify needs --data DIR"):
+        bc.run_from_args(argparse.Namespace(data=None, json=True))
+
+
 def test_archive_found_in_data_dir_itself(tmp_path):
     make_kth(tmp_path / bc.KTH_ZIP, per_class=1)
     assert bc.find_archive(tmp_path, bc.KTH_ZIP) == tmp_path / bc.KTH_ZIP
