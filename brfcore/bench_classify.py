@@ -284,13 +284,13 @@ def _encode_any(variant, images, fields, params, normalize):
     return out
 
 
-def _classify(train_fv, train_labels, test_fv, test_labels, params, seed):
+def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=1.0):
     """Float and quantized test accuracy of the project's SVM; flags non-convergence."""
     from sklearn.exceptions import ConvergenceWarning
     from .model import train_classifier
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
-        training = train_classifier(train_fv, train_labels, params, seed=seed)
+        training = train_classifier(train_fv, train_labels, params, c=c, seed=seed)
     result = training.accuracy(test_fv, test_labels)
     result["train_accuracy"] = float(np.mean(training.predict_float(train_fv) == train_labels))
     result["converged"] = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
@@ -302,7 +302,7 @@ def _log(verbose, message):
         print(message, file=sys.stderr, flush=True)
 
 
-def _fig5(train, test, ks, patches, seed, verbose):
+def _fig5(train, test, ks, patches, seed, verbose, c):
     (xtr, ytr), (xte, yte) = train, test
     table, details = {v: {} for v in VARIANTS}, {v: {} for v in VARIANTS}
     for k in ks:
@@ -316,7 +316,7 @@ def _fig5(train, test, ks, patches, seed, verbose):
             fields = learned_fields[kind]
             learned = time.perf_counter()
             acc = _classify(_encode(variant, xtr, fields, params), ytr,
-                            _encode(variant, xte, fields, params), yte, params, seed)
+                            _encode(variant, xte, fields, params), yte, params, seed, c)
             table[variant][str(k)] = round(acc["accuracy_float"], 4)
             details[variant][str(k)] = {
                 "accuracy_quantized": round(acc["accuracy_quantized"], 4),
@@ -329,7 +329,7 @@ def _fig5(train, test, ks, patches, seed, verbose):
     return table, details
 
 
-def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize):
+def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c):
     """(lbp accuracy, brf accuracy, brf details) on one train / test split."""
     k = LBP_BINS                                          # 4 * K = 4 * (P + 2) features
     params = _params(k, [img.shape for img in list(train_images) + list(test_images)])
@@ -337,22 +337,22 @@ def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize):
     if normalize:
         lbp_tr, lbp_te = (_as_frequencies(f, [lbp_pixel_counts(img.shape) for img in imgs])
                           for f, imgs in ((lbp_tr, train_images), (lbp_te, test_images)))
-    lbp = _classify(lbp_tr, ytr, lbp_te, yte, params, seed)
+    lbp = _classify(lbp_tr, ytr, lbp_te, yte, params, seed, c)
     fields = _learn("binary1", train_images, params, patches, seed)
     brf = _classify(_encode_any("binary1", train_images, fields, params, normalize), ytr,
                     _encode_any("binary1", test_images, fields, params, normalize), yte,
-                    params, seed)
+                    params, seed, c)
     return lbp, brf
 
 
-def _kth(path, patches, seed, folds, verbose):
+def _kth(path, patches, seed, folds, verbose, c):
     from sklearn.model_selection import StratifiedKFold
     images, labels, classes = read_kth(path)
     split = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
     lbp_acc, brf_acc = [], []
     for fold, (tr, te) in enumerate(split.split(np.zeros(len(labels)), labels)):
         lbp, brf = _lbp_vs_brf([images[i] for i in tr], labels[tr],
-                               [images[i] for i in te], labels[te], patches, seed + fold, True)
+                               [images[i] for i in te], labels[te], patches, seed + fold, True, c)
         lbp_acc.append(lbp["accuracy_float"])
         brf_acc.append(brf["accuracy_float"])
         _log(verbose, f"kth-tips fold {fold}: lbp {lbp_acc[-1]:.4f} brf {brf_acc[-1]:.4f}")
@@ -367,7 +367,7 @@ def _kth(path, patches, seed, folds, verbose):
 # -- the benchmark -----------------------------------------------------------------------
 def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST, seed=0,
         out_dir="build/bench/classify", patches=DEFAULT_PATCHES, lbp=True,
-        kth_folds=DEFAULT_FOLDS, plot=True, verbose=False):
+        kth_folds=DEFAULT_FOLDS, c=1.0, plot=True, verbose=False):
     """Run Fig. 5 (and, with lbp, Fig. 6); write classify.json and classify.png to out_dir.
 
     Returns the JSON document: {"cifar10": {variant: {K: accuracy}}, "lbp":
@@ -394,28 +394,29 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         xte, yte, _ = read_cifar(cifar, "test", test, seed)
         _log(verbose, f"cifar10: {len(xtr)} train, {len(xte)} test images read "
                       f"({time.perf_counter() - start:.1f} s)")
-        table, details = _fig5((xtr, ytr), (xte, yte), ks, patches, seed, verbose)
+        table, details = _fig5((xtr, ytr), (xte, yte), ks, patches, seed, verbose, c)
         doc = {"cifar10": table, "lbp": {}, "paper": PAPER,
                "samples": {"cifar10": {"train": int(len(xtr)), "test": int(len(xte)),
                                        "classes": classes, "greyscale": True}},
                "details": {"cifar10": details},
                "settings": {"patch_size": PATCH_SIZE, "ks": ks, "patches": patches,
-                            "seed": seed, "classifier": "model.classify.train_classifier "
-                            "(LinearSVC, C = 1, max_iter = 1000, standardized features)",
+                            "seed": seed, "c": c,
+                            "classifier": "model.classify.train_classifier (LinearSVC, "
+                                          f"C = {c}, max_iter = 1000, standardized features)",
                             "sparsity": CoreParams().sparsity,
                             "lbp": f"skimage local_binary_pattern P={LBP_POINTS}, "
                                    f"R={LBP_RADIUS}, method='uniform' ({LBP_BINS} codes)",
                             "brf_for_lbp": f"binary1, K = {LBP_BINS}, W = {PATCH_SIZE}"}}
         if lbp:
             t0 = time.perf_counter()
-            lbp_c, brf_c = _lbp_vs_brf(list(xtr), ytr, list(xte), yte, patches, seed, False)
+            lbp_c, brf_c = _lbp_vs_brf(list(xtr), ytr, list(xte), yte, patches, seed, False, c)
             doc["lbp"]["cifar10"] = {"lbp": round(lbp_c["accuracy_float"], 4),
                                      "brf": round(brf_c["accuracy_float"], 4),
                                      "features": 4 * LBP_BINS,
                                      "protocol": "the train / test images of cifar10"}
             _log(verbose, f"cifar10 lbp {lbp_c['accuracy_float']:.4f} brf "
                           f"{brf_c['accuracy_float']:.4f} ({time.perf_counter() - t0:.1f} s)")
-            doc["lbp"]["kth_tips"] = _kth(kth, patches, seed, kth_folds, verbose)
+            doc["lbp"]["kth_tips"] = _kth(kth, patches, seed, kth_folds, verbose, c)
             doc["samples"]["kth_tips"] = {"images": doc["lbp"]["kth_tips"].pop("images"),
                                           "folds": kth_folds}
     doc["seconds"] = round(time.perf_counter() - start, 1)
@@ -497,6 +498,8 @@ def add_arguments(p):
     p.add_argument("--patches", type=int, default=DEFAULT_PATCHES,
                    help="random patches for learning the fields (the paper: 1000000)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--c", type=float, default=1.0,
+                   help="the SVM's C (train_classifier's c; features are standardized)")
     p.add_argument("--no-lbp", action="store_true", help="skip the LBP comparison")
     p.add_argument("--json", action="store_true")
     return p
@@ -505,8 +508,8 @@ def add_arguments(p):
 def run_from_args(args):
     """Run from parsed options; returns the document.
 
-    Only `data` is needed: `out`, `train`, `test`, `ks`, `patches`, `seed` and
-    `no_lbp` default as in add_arguments() when the parser lacks them, so a
+    Only `data` is needed: `out`, `train`, `test`, `ks`, `patches`, `seed`, `c`
+    and `no_lbp` default as in add_arguments() when the parser lacks them, so a
     shared `brfcore bench` parser need only add the options it wants.
     """
     data = getattr(args, "data", None)
@@ -518,7 +521,8 @@ def run_from_args(args):
                test=getattr(args, "test", DEFAULT_TEST), seed=getattr(args, "seed", 0),
                out_dir=getattr(args, "out", "build/bench/classify"),
                patches=getattr(args, "patches", DEFAULT_PATCHES),
-               lbp=not getattr(args, "no_lbp", False), verbose=True)
+               lbp=not getattr(args, "no_lbp", False), c=getattr(args, "c", 1.0),
+               verbose=True)
 
 
 def format_table(doc):

@@ -229,11 +229,12 @@ def test_pipeline_end_to_end(data_dir, tmp_path, capsys):
         assert row["lbp"] >= 0.8 and row["brf"] >= 0.8, (name, row)
     assert doc["samples"]["cifar10"]["train"] == 60 and doc["samples"]["kth_tips"]["images"] == 32
     assert doc["paper"]["fig5"]["axis_range"] == [0.45, 0.70]
+    assert doc["settings"]["c"] == 1.0 and doc["settings"]["ks"] == [8, 16]
     assert doc["seconds"] > 0
 
 
 def test_run_is_deterministic_and_validates(data_dir):
-    kwargs = dict(ks=(4,), train=20, test=10, patches=1000, lbp=False, out_dir=None)
+    kwargs = dict(ks=(4,), train=20, test=10, patches=1000, lbp=False, out_dir=None, c=0.5)
     first = bc.run(data_dir, seed=5, **kwargs)
     second = bc.run(data_dir, seed=5, **kwargs)
     assert first["cifar10"] == second["cifar10"]
