@@ -11,7 +11,8 @@ L2, on standardized features, at most 1,000 iterations, as the Appendix):
     binary1   binary fields learned by model.learn, real responses
               max(0, mean(DV) - DV_k) (encode_binary1)
     binary2   the hardware: PFV bits counted per quadrant (encode_binary2);
-              the quantized class matrix's accuracy is reported beside
+              the quantized class matrix's accuracy (the core's integer
+              classifier, model.classify.quantize) is reported beside
 
 The real fields are learned on the training images' patches, the binary
 fields likewise; the accuracy is the float SVM's on the test images.
@@ -318,12 +319,16 @@ def _fig5(train, test, ks, patches, seed, verbose, c):
             acc = _classify(_encode(variant, xtr, fields, params), ytr,
                             _encode(variant, xte, fields, params), yte, params, seed, c)
             table[variant][str(k)] = round(acc["accuracy_float"], 4)
+            if variant == "binary2":       # integer features: the core's class matrix applies
+                extra = {"accuracy_quantized": round(acc["accuracy_quantized"], 4),
+                         "label_disagreement": round(acc["label_disagreement"], 4)}
+            else:
+                extra = {}
             details[variant][str(k)] = {
-                "accuracy_quantized": round(acc["accuracy_quantized"], 4),
                 "train_accuracy": round(acc["train_accuracy"], 4),
                 "converged": acc["converged"],
                 "learn_seconds": round(learned - start, 2),
-                "seconds": round(time.perf_counter() - start, 2)}
+                "seconds": round(time.perf_counter() - start, 2), **extra}
             _log(verbose, f"cifar10 {variant:8s} K={k:4d}: {acc['accuracy_float']:.4f} "
                           f"({time.perf_counter() - start:.1f} s)")
     return table, details
@@ -526,7 +531,8 @@ def run_from_args(args):
 
 
 def format_table(doc):
-    lines = ["CIFAR-10 accuracy (%)     " + "".join(f"K={k:>6}" for k in doc["cifar10"]["real"])]
+    heads = "".join(f"{'K=' + k:>8}" for k in doc["cifar10"]["real"])
+    lines = ["CIFAR-10 accuracy (%)     " + heads]
     for variant in VARIANTS:
         lines.append(f"  {LABELS[variant]:<24}" + "".join(
             f"{100 * a:8.1f}" for a in doc["cifar10"][variant].values()))

@@ -223,6 +223,9 @@ def test_pipeline_end_to_end(data_dir, tmp_path, capsys):
         assert set(row) == {"8", "16"}
         for k, acc in row.items():
             assert acc >= 0.8, (variant, k, acc)           # chance is 0.5
+    for k, row in doc["details"]["cifar10"]["binary2"].items():
+        assert row["accuracy_quantized"] >= 0.8, (k, row)
+    assert "accuracy_quantized" not in doc["details"]["cifar10"]["real"]["8"]
     assert set(doc["lbp"]) == {"cifar10", "kth_tips"}
     for name, row in doc["lbp"].items():
         assert row["features"] == 40
