@@ -89,3 +89,55 @@ def bench_band(args):
             "window": f"{args.window}x{args.window} step {args.step}",
             "peer_summer_cycles": summer, "mem_burst": base.mem_burst,
             "mem_pending": base.mem_pending, "configs": rows}
+
+
+def detection_load(shape, count, window=64, step=8):
+    """`count` window x window requests on a `step` grid at five sub-grid offsets
+    (the request load of the paper's five-scale detection), by top row."""
+    h, w = shape
+    rects = []
+    for dr, dc in ((0, 0), (step // 2, step // 2), (0, step // 2), (step // 2, 0),
+                   (step // 4, step // 4)):
+        rects += [[r, c, r + window - 1, c + window - 1]
+                  for r in range(dr, h - window + 1, step)
+                  for c in range(dc, w - window + 1, step)]
+    rects = np.array(rects[:count], np.int64).reshape(-1, 4)
+    return rects[np.argsort(rects[:, 0], kind="stable")]
+
+
+def bench_core(args):
+    """One real frame and its detection requests through the whole emitted core."""
+    from .model import QuantizedClassifier, default_dictionary
+    from .model.images import benchmark_frame
+    from .sim.cases import compare, run_case
+    from .sim.memory_model import MemoryTiming
+    from .sim.system import SystemBench, system_case
+    params = CoreParams()
+    width, height = args.size
+    frame = benchmark_frame(params.max_height, params.max_width)[:height, :width]
+    rects = detection_load(frame.shape, args.windows, args.window, args.step)
+    rng = np.random.default_rng(0)
+    lo, hi = params.coef_range
+    model = QuantizedClassifier(rng.integers(lo // 8, hi // 8, (params.num_classes,
+                                                              params.feature_len)),
+                                rng.integers(-1000, 1000, params.num_classes),
+                                np.arange(params.num_classes))
+    case = system_case(params, default_dictionary(), model, [frame], [rects])
+    timing = MemoryTiming(latency=args.mem_latency)
+    start = time.perf_counter()
+    result = run_case(case, SystemBench(params, timing=timing), args.simulator)
+    seconds = time.perf_counter() - start
+    mismatches, _ = compare(case, result)
+    video = [c for (port, *_), c in zip(case.config.inputs, result.input_cycles)
+             if port == "video"]
+    last = result.output_cycles["results"][-1]
+    cycles = last - video[0] + 1
+    return {"simulator": args.simulator, "frame": f"{frame.shape[1]}x{frame.shape[0]}",
+            "windows": len(rects), "cycles_per_frame": cycles,
+            "core_mhz_for_50hz": round(cycles * 50 / 1e6, 1),
+            "frame_rate_at_300mhz": round(300e6 / cycles, 2),
+            "frame_delay_cycles": last - video[-1], "mismatches": mismatches,
+            "avalon_violations": result.probes.get("violations"),
+            "mem_latency": args.mem_latency, "simulation_seconds": round(seconds, 1),
+            "paper": "better than 10 Hz for 20,000 windows (summation and classification "
+                     "up to 300 MHz), no frame delay"}

@@ -289,8 +289,10 @@ def cmd_registers(args):
 
 def cmd_bench(args):
     from . import bench
+    from . import bench_classify
     doc = {"model": bench.bench_model, "exactness": bench.bench_exactness,
-           "band": bench.bench_band}[args.what](args)
+           "band": bench.bench_band, "classify": bench_classify.run_from_args,
+           "core": bench.bench_core}[args.what](args)
     _emit(doc, args.json)
 
 
@@ -387,7 +389,20 @@ def parser():
     p.set_defaults(run=cmd_registers)
 
     p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
-    p.add_argument("what", choices=["model", "exactness", "band"])
+    p.add_argument("what", choices=["model", "exactness", "band", "classify", "core"])
+    p.add_argument("--simulator", choices=SIMULATORS, default="verilator",
+                   help="core: the simulator of the emitted core")
+    p.add_argument("--windows", type=int, default=20000, help="core: detection requests")
+    p.add_argument("--size", type=_size, default=(640, 512), help="core: frame WIDTHxHEIGHT")
+    p.add_argument("--mem-latency", type=int, default=20, help="core: memory read latency")
+    p.add_argument("--data", help="classify: folder holding classification/*.zip")
+    p.add_argument("--out", default="build/bench/classify",
+                   help="classify: folder for classify.json and classify.png")
+    p.add_argument("--train", type=int, default=1000,
+                   help="classify: CIFAR-10 training images (50000 = all)")
+    p.add_argument("--test", type=int, default=1000,
+                   help="classify: CIFAR-10 test images (10000 = all)")
+    p.add_argument("--c", type=float, default=1.0, help="classify: the SVM's C")
     p.add_argument("--repeat", type=int, default=15)
     p.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
                    help="band: R values to compare")

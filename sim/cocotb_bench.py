@@ -42,11 +42,12 @@ class _CocotbIO:
     async def end_cycle(self):
         pass
 
-    async def skip_until_valid(self, ports, max_cycles):
-        """At a falling edge: run until one of the ports' valid is up at a
-        falling edge (or max_cycles pass); the cycles skipped."""
+    async def skip_until(self, outputs, inputs, max_cycles):
+        """At a falling edge: run until an output's valid or an input's ready
+        rises (or max_cycles pass), to the next falling edge; the cycles skipped."""
         start = get_sim_time("ns")
-        edges = [RisingEdge(self._handle(port, "valid")) for port in ports]
+        edges = [RisingEdge(self._handle(port, "valid")) for port in outputs]
+        edges += [RisingEdge(self._handle(port, "ready")) for port in inputs]
         await First(*edges, Timer(max_cycles * 10, "ns"))
         await FallingEdge(self.dut.clk)
         return int((get_sim_time("ns") - start) // 10)

@@ -176,11 +176,15 @@ async def run_bench(io, config):
         cycle += 1
         await io.begin_cycle()
         if done_at is None and not waiting and not config.backpressure and \
-                hasattr(io, "skip_until_valid") and all(lane.quiet(inputs) for lane in lanes):
-            # nothing to drive until an output comes: let the simulator run freely
-            if not any(io.get(p, "valid") for p in config.outputs):
-                cycle += await io.skip_until_valid(list(config.outputs),
-                                                   config.max_cycles - cycle - 1)
+                hasattr(io, "skip_until") and all(lane.quiet(inputs) or lane.offered is not None
+                                                  for lane in lanes):
+            # nothing changes until an output comes or a held input is taken:
+            # let the simulator run freely until then
+            held = [inputs[lane.offered][0] for lane in lanes if lane.offered is not None]
+            if not any(io.get(p, "valid") for p in config.outputs) and \
+                    not any(io.get(p, "ready") for p in held):
+                cycle += await io.skip_until(list(config.outputs), held,
+                                             config.max_cycles - cycle - 1)
         offers = {}
         finished = {p for p, n in config.outputs.items() if len(result.outputs[p]) >= n}
         for lane in lanes:
