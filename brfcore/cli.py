@@ -313,7 +313,8 @@ def cmd_resources(args):
 
 def cmd_demo(args):
     from .demo import run_demo
-    return run_demo(args.out, simulator=args.simulator)
+    return run_demo(args.out, simulator=args.simulator, core_simulator=args.core_simulator,
+                    fpga=not args.no_fpga)
 
 
 def parser():
@@ -423,6 +424,9 @@ def parser():
     p = sub.add_parser("demo", help="the end-to-end demo; writes a report")
     p.add_argument("--out", default="build/demo")
     p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
+    p.add_argument("--core-simulator", choices=SIMULATORS + ("model",), default="verilator",
+                   help="the simulator of the whole core's run")
+    p.add_argument("--no-fpga", action="store_true", help="skip the Quartus tree")
     p.set_defaults(run=cmd_demo)
     return top
 

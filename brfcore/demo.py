@@ -1,6 +1,9 @@
 """`make demo`: the default dictionary, the PFV volume of a real image, the
 binarize + distance block and the whole feature extractor in simulation
-against the model, and a report."""
+against the model; the IP core's Verilog and Quartus tree; a real frame
+through the whole emitted core (loads through the registers, video in,
+detection requests, classified results) against the golden model; and a
+report with the frame's detections."""
 
 import json
 import time
@@ -11,7 +14,8 @@ import numpy as np
 from .params import CoreParams
 
 
-def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
+def run_demo(out_dir, *, simulator="amaranth", region=(24, 16), core_simulator="verilator",
+             core_frame=(96, 80), fpga=True):
     from .hdl.distance import PatchDistance
     from .model import default_dictionary, extract_pfv, unpack_pfv
     from .model.exactness import disagreement
@@ -52,6 +56,8 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
     frame_s = time.perf_counter() - start
     frame_mismatches, _ = compare(frame_case, frame_result)
 
+    core = _core_run(out, dictionary, core_simulator, core_frame, fpga)
+
     report = {
         "params": params.as_dict(),
         "dictionary": {"fields": dictionary.num_fields, "patch_size": dictionary.patch_size,
@@ -75,14 +81,89 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16)):
             "protocol_violations": len(frame_result.violations),
             "cycles": frame_result.cycles, "latency_cycles": extractor.latency,
             "idle": 0.2, "backpressure": 0.2, "wall_s": round(frame_s, 2)},
+        "core": core["report"],
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     _plot(out / "report.png", image, dictionary, bits, (top, left, region))
     print(json.dumps(report["hardware"]))
     print(json.dumps(report["extraction_hardware"]))
-    print(f"wrote {out / 'report.json'} and {out / 'report.png'}")
-    clean = not (mismatches or result.violations or frame_mismatches or frame_result.violations)
+    print(json.dumps(report["core"]))
+    _plot_detections(out / "detections.png", core)
+    print(f"wrote {out / 'report.json'}, {out / 'report.png'} and {out / 'detections.png'}")
+    clean = not (mismatches or result.violations or frame_mismatches or frame_result.violations
+                 or core["report"]["mismatches"])
     return 0 if clean else 1
+
+
+def _core_run(out, dictionary, simulator, size, fpga):
+    """A real frame through the whole core: a face detector's windows."""
+    from skimage.transform import resize
+    from .driver import open_core
+    from .model.detect import non_maximum_suppression, sliding_windows, train_face_detector
+    from .model.images import bundled_image
+    width, height = size
+    params = CoreParams(max_width=width, max_height=height, num_classes=2)
+    report = {"simulator": simulator, "frame": f"{width}x{height}", "params":
+              {"K": params.num_fields, "W": params.patch_size, "J": params.num_classes}}
+    if fpga:                     # the FPGA outputs of the full-size core
+        start = time.perf_counter()
+        from .fpga_flow import write_memory_images, write_quartus_tree
+        from .hdl.core import Core
+        full = CoreParams()
+        tree = write_quartus_tree(Core(full, dictionary=dictionary), out / "quartus",
+                                  clock_of={"video": "pixel"},
+                                  properties={"csr": {"readLatency": 1}})
+        write_memory_images(tree / "mem", full, dictionary=dictionary)
+        report["quartus_tree"] = str(tree)
+        report["fpga_outputs_s"] = round(time.perf_counter() - start, 1)
+    model, accuracy = train_face_detector(dictionary, params, window=32)
+    image = bundled_image("astronaut")
+    side = max(width, height)
+    frame = (resize(image, (side, side), anti_aliasing=True) * 255).astype(np.uint8)
+    frame = frame[:height, (side - width) // 2:(side - width) // 2 + width]
+    rects = sliding_windows(frame.shape, 32, 4)
+    start = time.perf_counter()
+    hardware = open_core(simulator, params, check=False)
+    hardware.load_dictionary(dictionary)
+    hardware.load_classifier(model)
+    got = hardware.process([frame], [rects])[0]
+    seconds = time.perf_counter() - start
+    expected = open_core("model", params)
+    expected.load_dictionary(dictionary)
+    expected.load_classifier(model)
+    want = expected.process([frame], [rects])[0]
+    mismatches = int(sum((got.labels != want.labels) | (got.errors != want.errors) |
+                         (got.likelihoods != want.likelihoods).any(1) |
+                         (got.fvs != want.fvs).any(1)))
+    score = got.likelihoods[:, 1] - got.likelihoods[:, 0]
+    hits = np.flatnonzero(score > 0)
+    keep = [int(hits[k]) for k in non_maximum_suppression(rects[hits], score[hits])][:5]
+    stats = hardware.stats                           # None on the model backend
+    report.update({"requests": len(rects), "mismatches": mismatches,
+                   "cycles": stats and stats.cycles,
+                   "avalon_violations": stats and stats.avalon_violations,
+                   "detector_training_accuracy": accuracy,
+                   "detections": [rects[k].tolist() for k in keep],
+                   "wall_s": round(seconds, 1)})
+    return {"report": report, "frame": frame, "rects": rects[keep], "scores": score[keep]}
+
+
+def _plot_detections(path, core):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+    fig, ax = plt.subplots(figsize=(5, 4.5), layout="constrained")
+    ax.imshow(core["frame"], cmap="gray")
+    for (r0, c0, r1, c1), s in zip(core["rects"], core["scores"]):
+        ax.add_patch(Rectangle((c0, r0), c1 - c0 + 1, r1 - r0 + 1, fill=False, color="lime"))
+        ax.text(c0, r0 - 1, f"{int(s)}", color="lime", fontsize=7)
+    r = core["report"]
+    ax.set_title(f"face windows from the core ({r['simulator']}): "
+                 f"{r['mismatches']} mismatches of {r['requests']}", fontsize=9)
+    ax.axis("off")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def _plot(path, image, dictionary, bits, region):
