@@ -147,7 +147,12 @@ class CoreParams:
                              f"of range: allowed up to 48 (one product per multiplier)")
 
     def replace(self, **changes):
-        """A copy with some parameters changed, validated again."""
+        """A copy with some parameters changed, validated again; a derived
+        default (band_lines, fv_bits left at None) is derived again."""
+        defaults = replace(self, band_lines=None, fv_bits=None)
+        for name in ("band_lines", "fv_bits"):
+            if name not in changes and getattr(self, name) == getattr(defaults, name):
+                changes[name] = None
         return replace(self, **changes)
 
     def as_dict(self):

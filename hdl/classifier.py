@@ -205,7 +205,7 @@ class Classifier(wiring.Component):
         coef_rd = coefs.read_port()
         bias_rd = biases.read_port()
 
-        rows = Signal(range(rows_max + 1), init=self.rows, reset_less=True)   # configuration
+        rows = Signal(range(rows_max + 1), init=self.rows)
         walking = Signal()        # the row arbiter reads the memories
         busy = Signal()           # a FV is taken and its result not yet out
         o_free = ~self.o.valid | self.o.ready

@@ -17,8 +17,9 @@ CONTROL.ENABLE (reset 0) lets video in; until then the video input holds its
 source. COMMAND.SOFT_RESET resets the datapath (extractor, PFV store,
 classifier, their counters) for one cycle, at any time: AvalonResetGuard
 finishes the external-memory transaction under way and swallows the answers
-of reads from before; the loaded dictionary, class matrix and row count stay
-(they are configuration), the registers stay, and
+of reads from before. The class matrix RAM and the registers stay; the
+dictionary and the row count return to their build-time values (reload them
+after a soft reset); and
 video pixels still in the crossing FIFO are dropped up to the next frame
 start (counted once as NO_SOF). Legal: everything CoreParams allows with
 pixel_bits >= 4 (the Avalon-ST Video type nibble).
@@ -51,7 +52,8 @@ def core_result_layout(params):
 class Core(wiring.Component):
     """Members
     -------
-    video : In(avalon_st_video_signature(params)), pixel domain
+    video : In(avalon_st_video_signature(params)), pixel domain (or, with
+        video_clock="sync", the core clock: no crossing)
     csr : In(avalon_mm_signature(RegisterMap(params).address_bits))
     requests : In(stream.Signature(core_request_layout(params)))
     results : Out(stream.Signature(core_result_layout(params)))
@@ -59,8 +61,11 @@ class Core(wiring.Component):
     """
 
     def __init__(self, params, *, dictionary=None, model=None, fold=None, macs=None,
-                 video_fifo_depth=17):
-        self.params = params
+                 video_fifo_depth=17, video_clock="pixel"):
+        if video_clock not in ("pixel", "sync"):
+            raise ValueError(f"video_clock = {video_clock!r} is not supported: allowed "
+                             f"'pixel' (its own clock, pixel_clk) or 'sync' (the core clock)")
+        self.params, self._video_clock = params, video_clock
         self._dictionary, self._model, self._fold, self._macs = dictionary, model, fold, macs
         self._video_fifo_depth = video_fifo_depth
         super().__init__({
@@ -75,7 +80,8 @@ class Core(wiring.Component):
         m = Module()
         p = self.params
         m.submodules.csr = csr = ControlStatus(p)
-        m.submodules.video_input = video = VideoInput(p, fifo_depth=self._video_fifo_depth)
+        m.submodules.video_input = video = VideoInput(p, fifo_depth=self._video_fifo_depth,
+                                                      pixel_domain=self._video_clock)
         extract = FeatureExtractor(p, dictionary=self._dictionary, fold=self._fold)
         regions = RegionClassifier(p, tag=_SOURCE, macs=self._macs, model=self._model,
                                    store="band")

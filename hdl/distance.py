@@ -96,13 +96,12 @@ class HammingDistance(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p, fold, groups = self.params, self.fold, self.cycles_per_patch
-        # the dictionary is configuration: a (soft) reset leaves it as loaded
-        fields = Array(Signal(p.patch_bits, init=init, name=f"field{k}", reset_less=True)
+        fields = Array(Signal(p.patch_bits, init=init, name=f"field{k}")
                        for k, init in enumerate(self._init))
         written = fields
         if self.double_buffered:
             written = Array(Signal(p.patch_bits, init=init, name=f"shadow{k}",
-                                   reset_less=True) for k, init in enumerate(self._init))
+                                   ) for k, init in enumerate(self._init))
             with m.If(self.swap):
                 m.d.sync += [f.eq(w) for f, w in zip(fields, written)]
         m.d.comb += self.load.ready.eq(1)

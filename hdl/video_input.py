@@ -42,7 +42,7 @@ import enum
 from amaranth.hdl import Cat, Elaboratable, Module, Mux, Signal
 from amaranth.lib import stream, wiring
 from amaranth.lib.cdc import FFSynchronizer
-from amaranth.lib.fifo import AsyncFIFOBuffered
+from amaranth.lib.fifo import AsyncFIFOBuffered, SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
 from ..model.avalon_video import CONTROL, VIDEO
@@ -160,8 +160,12 @@ class VideoInput(wiring.Component):
         p, px = self.params, self.pixel_domain
         i, o, status = self.i, self.o, self.status
 
-        m.submodules.fifo = fifo = AsyncFIFOBuffered(
-            width=video_layout(p).size, depth=self.fifo_depth, r_domain="sync", w_domain=px)
+        if px == "sync":             # a source on the core clock: no crossing
+            fifo = SyncFIFOBuffered(width=video_layout(p).size, depth=self.fifo_depth)
+        else:
+            fifo = AsyncFIFOBuffered(width=video_layout(p).size, depth=self.fifo_depth,
+                                     r_domain="sync", w_domain=px)
+        m.submodules.fifo = fifo
         m.d.comb += [o.valid.eq(fifo.r_rdy), o.payload.eq(fifo.r_data), fifo.r_en.eq(o.ready)]
 
         # -- the frame register into the pixel domain ----------------------------

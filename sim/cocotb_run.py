@@ -56,16 +56,6 @@ def emit_verilog(component, name="top"):
     return verilog.convert(component, name=name, emit_src=False)
 
 
-def _kick_comb_processes(text):
-    """Icarus runs an `always @*` process only once one of its inputs changes,
-    so a process whose inputs keep their initial values stays X (and an X
-    enable poisons the counters it feeds). Yosys puts a dummy register of its
-    own in every such process's inputs; toggling it at 1 ps runs them all."""
-    import re
-    return re.sub(r"(reg (\\\$auto\$verilog_backend\.cc:\d+:dump_module\$\d+) +=\s*0;)",
-                  lambda m: f"{m.group(1)}\n  initial #1 {m.group(2)} = 1'h1;", text)
-
-
 def _build_root():
     return Path(os.environ.get("BRFCORE_BUILD_DIR", "build")).resolve() / "sim"
 
@@ -84,8 +74,6 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=None):
     _environment()
     from cocotb_tools.runner import get_runner
     text = emit_verilog(component, name)
-    if simulator == "icarus":
-        text = _kick_comb_processes(text)
     key = hashlib.sha256(f"{simulator}\0{bool(waves)}\0{name}\0{text}".encode()).hexdigest()[:16]
     build_dir = _build_root() / f"{simulator}-{name}-{key}"
     build_dir.mkdir(parents=True, exist_ok=True)

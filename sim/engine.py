@@ -135,7 +135,18 @@ def complete_config(component, config):
                          f"outputs {outs}")
     used = {item[0] for item in config.inputs}
     return replace(config, idle_ports=[p for p in ins if p not in used],
-                   outputs={**{p: 0 for p in outs}, **config.outputs})
+                   outputs={**{p: 0 for p in outs}, **config.outputs},
+                   constants={**{p: 0 for p in plain_inputs(component)}, **config.constants})
+
+
+def plain_inputs(component):
+    """Verilog names of the component's inputs outside its streams: a
+    simulator of the emitted Verilog must drive them (0 unless constants say)."""
+    from amaranth.lib.wiring import In
+    streams = set(sum(stream_ports(component), []))
+    return ["__".join(map(str, path)) for path, member, _ in
+            component.signature.flatten(component)
+            if member.flow == In and path[0] not in streams]
 
 
 async def run_bench(io, config):

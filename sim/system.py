@@ -4,7 +4,8 @@ SystemBench wraps hdl.core.Core: the Avalon-ST Video sink is the stream
 `video` (data, sop, eop); the Avalon-MM slave is driven by `csr` (one stream
 of reads and writes, in order) and answers reads on `csr_data`; the external
 memory is the model of sim.memory_model; the pixel domain runs on the core
-clock (the crossing itself is tested in tests/test_video_input.py).
+clock (the crossing itself is tested in tests/test_video_input.py), or, with
+video_clock="sync", the video input has no crossing at all.
 system_case builds the stimulus of a full run and the golden model's answers.
 """
 
@@ -49,8 +50,10 @@ class SystemBench(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        m.domains.pixel = ClockDomain("pixel", local=True)
-        m.d.comb += [ClockSignal("pixel").eq(ClockSignal()), ResetSignal("pixel").eq(ResetSignal())]
+        if self.core._video_clock == "pixel":
+            m.domains.pixel = ClockDomain("pixel", local=True)
+            m.d.comb += [ClockSignal("pixel").eq(ClockSignal()),
+                         ResetSignal("pixel").eq(ResetSignal())]
         m.submodules.core = core = self.core
         m.submodules.memory = memory = AvalonMemoryModel(p, 2 * p.frame_words, self.timing)
         wiring.connect(m, core.mem, memory.bus)

@@ -59,7 +59,8 @@ def test_soft_reset_in_mid_frame(camera):
     assert_matches(case, run_case(case, dut, "amaranth"))
 
 
-@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
+@pytest.mark.parametrize("simulator", ["icarus",
+                                       pytest.param("verilator", marks=pytest.mark.full)])
 def test_core_in_verilog(camera, simulator):
     """The emitted core at K = 100: loads through the registers, two frames,
     detection windows and bad requests, random memory timing."""
@@ -71,5 +72,9 @@ def test_core_in_verilog(camera, simulator):
               _windows((24, 40), 12, 6)[:6] + [[12, 0, 23, 39]]]
     case = system_case(p, default_dictionary(), _model(p, 3), frames, groups, idle=0.1,
                        backpressure=0.2, seed=6)
-    dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20))
+    # Icarus runs a comb process only once an input changes; the async FIFO's
+    # Gray counters then start X: on Icarus the video comes on the core clock
+    video_clock = "sync" if simulator == "icarus" else "pixel"
+    dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20),
+                      video_clock=video_clock)
     assert_matches(case, run_case(case, dut, simulator))

@@ -11,8 +11,10 @@ from brfcore.sim.cocotb_run import emit_verilog
 # Amaranth's output: widths of constants and intermediate sums (WIDTH), unused
 # bits of wide intermediate values (UNUSEDSIGNAL), case statements with a
 # default assignment before them (CASEINCOMPLETE), one file of many modules
-# (DECLFILENAME).
-WAIVERS = ["-Wno-WIDTH", "-Wno-UNUSEDSIGNAL", "-Wno-CASEINCOMPLETE", "-Wno-DECLFILENAME"]
+# (DECLFILENAME), registers with an initial value (PROCASSINIT: Amaranth's
+# init, the FPGA's power-up value).
+WAIVERS = ["-Wno-WIDTH", "-Wno-UNUSEDSIGNAL", "-Wno-CASEINCOMPLETE", "-Wno-DECLFILENAME",
+           "-Wno-PROCASSINIT"]
 PARAMS = CoreParams(max_width=64, max_height=48, num_fields=16, num_classes=4, max_quadrant=8,
                     request_depth=32)
 
