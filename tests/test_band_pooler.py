@@ -115,6 +115,7 @@ def test_next_frame_waits_for_its_buffer(volume):
     assert late < group0_done <= frame2_first     # held until its buffer was read
 
 
+@pytest.mark.full          # the same store runs on both in test_region_classifier.py
 @pytest.mark.parametrize("simulator", ["icarus", "verilator"])
 def test_verilog_at_k_100(camera, dictionary, simulator):
     p = CoreParams(max_width=40, max_height=32, max_quadrant=8, request_depth=32, mem_burst=8,
