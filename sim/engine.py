@@ -94,14 +94,15 @@ class _Lane:
                 self.offered, self.next = n, self.next + 1
         return self.offered
 
-    def quiet(self, inputs):
+    def quiet(self, inputs, finished):
         """Nothing offered, and nothing to offer before an output arrives."""
         if self.offered is not None:
             return False
         if self.next == len(self.items):
             return True
         item = inputs[self.items[self.next]]
-        return len(item) > 2 and isinstance(item[2], str)
+        return (len(item) > 2 and isinstance(item[2], str)
+                and item[2].removeprefix("after:") not in finished)
 
     def taken(self, n):
         if self.offered == n:
@@ -149,6 +150,11 @@ def plain_inputs(component):
             if member.flow == In and path[0] not in streams]
 
 
+def _finished(config, result):
+    """The output ports that have all their expected transfers."""
+    return {p for p, n in config.outputs.items() if len(result.outputs[p]) >= n}
+
+
 async def run_bench(io, config):
     """Run `config` through `io`, an adapter with:
 
@@ -187,8 +193,9 @@ async def run_bench(io, config):
         cycle += 1
         await io.begin_cycle()
         if done_at is None and not waiting and not config.backpressure and \
-                hasattr(io, "skip_until") and all(lane.quiet(inputs) or lane.offered is not None
-                                                  for lane in lanes):
+                hasattr(io, "skip_until") and all(
+                    lane.quiet(inputs, _finished(config, result)) or lane.offered is not None
+                    for lane in lanes):
             # nothing changes until an output comes or a held input is taken:
             # let the simulator run freely until then
             held = [inputs[lane.offered][0] for lane in lanes if lane.offered is not None]
@@ -197,7 +204,7 @@ async def run_bench(io, config):
                 cycle += await io.skip_until(list(config.outputs), held,
                                              config.max_cycles - cycle - 1)
         offers = {}
-        finished = {p for p, n in config.outputs.items() if len(result.outputs[p]) >= n}
+        finished = _finished(config, result)
         for lane in lanes:
             n = lane.offer(inputs, cycle, config.idle, finished)
             if n is not None:
