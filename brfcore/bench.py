@@ -58,23 +58,16 @@ def bench_exactness(args):
             "bits": report["bits"], "by_sparsity": rows}
 
 
-def detection_windows(shape, window=64, step=8):
-    """The paper's sliding windows over a frame, by top row: (N, 4) corners."""
-    h, w = shape
-    return np.array([[r, c, r + window - 1, c + window - 1]
-                     for r in range(0, h - window + 1, step)
-                     for c in range(0, w - window + 1, step)], np.int64)
-
-
 def bench_band(args):
     """Cycles of the band store for the detection pattern over a 640 x 512 frame,
     by R and memory latency (model.store.band_schedule, exact for a wait-free
     memory), beside the peer: the summer alone, every line already inside."""
-    from .model.store import _summer_cycles, band_schedule
+    from .model.detect import sliding_windows
+    from .model.store import band_schedule, request_cycles
     base = CoreParams()
     shape = (base.max_height, base.max_width)
-    rects = detection_windows(shape, args.window, args.step)
-    summer = int(sum(_summer_cycles(r, base) for r in rects))
+    rects = sliding_windows(shape, args.window, args.step)
+    summer = int(sum(request_cycles(r, base) for r in rects))
     rows = {}
     for lines in args.band_lines:
         p = base.replace(band_lines=lines)

@@ -141,9 +141,8 @@ def pool_requests(shape, count, window, step, seed):
     c1 = c0 + rng.integers(-2, 70, count)
     rects = np.stack([r0, c0, np.clip(r1, 0, h + 3), np.clip(c1, 0, w + 3)], 1)
     rects[:count // 10, 2:] = rects[:count // 10, 2:].clip(max=[h - 1, w - 1])   # borders
-    windows = [[r, c, r + window - 1, c + window - 1]
-               for r in range(0, h - window + 1, step) for c in range(0, w - window + 1, step)]
-    return np.concatenate([rects, np.array(windows, np.int64).reshape(-1, 4)])
+    from .model.detect import sliding_windows
+    return np.concatenate([rects, sliding_windows(shape, window, step)])
 
 
 def cmd_sim_pool(args):
@@ -203,7 +202,7 @@ def _result_fields(params, tag, *, band):
 def _sim_band_pool(args, params, frame, volume, rects):
     """The frame's PFV stream into external memory, then one group of requests."""
     from amaranth.hdl import unsigned
-    from .model.store import _summer_cycles, band_schedule
+    from .model.store import band_schedule, request_cycles
     from .sim.cases import band_case, run_case
     from .sim.memory_model import BandPoolerBench, MemoryTiming
     timing = MemoryTiming(wait=args.mem_wait, latency=args.mem_latency, spread=args.mem_spread)
@@ -219,10 +218,10 @@ def _sim_band_pool(args, params, frame, volume, rects):
     deterministic = not (args.idle or args.backpressure or args.mem_wait or args.mem_spread)
     if deterministic and len(rects) and rects[0][0] == 0 and out:
         model = band_schedule(rects, params, frame.shape, latency=args.mem_latency,
-                              start=out[0] - _summer_cycles(rects[0], params))
+                              start=out[0] - request_cycles(rects[0], params))
         extra["model_cycles"] = int(model[-1] - model[0])
         extra["model_matches"] = [int(c) for c in model] == out
-    extra["summer_cycles"] = int(sum(_summer_cycles(r, params) for r in rects))
+    extra["summer_cycles"] = int(sum(request_cycles(r, params) for r in rects))
     return case, result, extra
 
 

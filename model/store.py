@@ -10,7 +10,7 @@ import numpy as np
 
 from .pool import check_requests, pool_features
 
-__all__ = ["group_results"]
+__all__ = ["group_results", "band_schedule", "request_cycles"]
 
 
 def group_results(frames, groups, params):
@@ -30,7 +30,8 @@ def group_results(frames, groups, params):
     return results
 
 
-def _summer_cycles(rect, params):
+def request_cycles(rect, params):
+    """Cycles of one request in the summer (hdl.summation.summer_cycles of its quadrants)."""
     from ..hdl.summation import summer_cycles
     from .pool import quadrants
     if check_requests([rect], (params.max_height, params.max_width), params)[0]:
@@ -132,6 +133,6 @@ def band_schedule(rects, params, frame_shape, *, latency, start, lines_ready=Non
                     lo = top                        # slide once the reads are done
                     fill(reads_end + 1)
                 accept = max(free, fetch.filled_at[bottom])
-        cycles = _summer_cycles(rect, p)
+        cycles = request_cycles(rect, p)
         results.append(accept + cycles)
     return results

@@ -18,6 +18,8 @@ need iverilog iverilog          # Icarus Verilog, for cocotb
 need g++ g++                    # Verilator compiles its model with it
 need make make
 need perl perl                  # the verilator wrapper script
+need cc gcc                     # the register map's C header is compiled by a test
+need tclsh tcl                  # the SDC is evaluated by a test
 # cocotb embeds Python: it needs the shared libpython of this version
 has_libpython='import os, sys, sysconfig as s
 name = s.get_config_var("INSTSONAME") or ""

@@ -43,3 +43,11 @@ def assert_matches(case, result):
                        f", got {m.got}" for m in first)
     assert count == 0, f"{count} mismatching outputs:\n{report}"
     assert result.violations == [], result.violations
+
+
+def random_rects(rng, n, shape, side):
+    """n rectangles at random corners inside `shape`, sides 1..side, clipped to it."""
+    r0, c0 = rng.integers(0, shape[0], n), rng.integers(0, shape[1], n)
+    r1 = np.minimum(shape[0] - 1, r0 + rng.integers(0, side, n))
+    c1 = np.minimum(shape[1] - 1, c0 + rng.integers(0, side, n))
+    return np.stack([r0, c0, r1, c1], 1)

@@ -10,13 +10,13 @@ from brfcore import CoreParams
 from brfcore.model import extract_pfv
 from brfcore.model.pool import check_requests
 from brfcore.model.store import band_schedule
-from brfcore.model.store import _summer_cycles as request_cycles
+from brfcore.model.store import request_cycles
 from brfcore.hdl.avalon import AvalonResetGuard
 from brfcore.hdl.band_pooler import BandPooler
 from brfcore.sim.cases import band_case, pfv_items, run_case
 from brfcore.sim.memory_model import AvalonMemoryModel, BandPoolerBench, MemoryTiming
 
-from conftest import assert_matches, learned_dictionary
+from conftest import assert_matches, learned_dictionary, random_rects
 
 # 24 x 40 frames, quadrants up to 6: the tallest request has 12 rows
 SMALL = CoreParams(max_width=24, max_height=40, num_fields=8, max_quadrant=6, request_depth=64,
@@ -30,10 +30,7 @@ def volume(camera):
 
 
 def _rects(rng, n, shape=(40, 24), side=13):
-    r0, c0 = rng.integers(0, shape[0], n), rng.integers(0, shape[1], n)
-    r1 = np.minimum(shape[0] - 1, r0 + rng.integers(0, side, n))
-    c1 = np.minimum(shape[1] - 1, c0 + rng.integers(0, side, n))
-    return np.stack([r0, c0, r1, c1], 1)
+    return random_rects(rng, n, shape, side)
 
 
 WINDOWS = np.array([[r, c, r + 11, c + 11] for r in range(0, 29, 4) for c in range(0, 13, 6)])

@@ -6,26 +6,12 @@ from amaranth.hdl import unsigned
 
 from brfcore import CoreParams
 from brfcore.model import extract_pfv
+from brfcore.model.pool import RequestError
 from brfcore.sim.cases import band_case, run_case
 from brfcore.sim.memory_model import BandPoolerBench, MemoryTiming
 
-from conftest import assert_matches, learned_dictionary
-
-SMALL = CoreParams(max_width=24, max_height=40, num_fields=8, max_quadrant=6, request_depth=64,
-                   mem_burst=4, mem_pending=2, band_lines=12)
-RANDOM_MEMORY = MemoryTiming(wait=60, latency=3, spread=7, gap=40, seed=5)
-
-
-@pytest.fixture(scope="module")
-def volume(camera):
-    return extract_pfv(camera[200:240, 150:174], learned_dictionary(SMALL), SMALL)
-
-
-def _run(params, frames, groups, timing=RANDOM_MEMORY, **kw):
-    case = band_case(params, frames, groups, **kw)
-    result = run_case(case, BandPoolerBench(params, tag=unsigned(8), timing=timing), "amaranth")
-    assert_matches(case, result)
-    return case, result
+from conftest import assert_matches
+from test_band_pooler import RANDOM_MEMORY, SMALL, _run, volume  # noqa: F401 (a fixture)
 
 
 def _cover(shape, side=4):
@@ -38,8 +24,11 @@ def _cover(shape, side=4):
 @pytest.mark.parametrize("rows", [1, 10, 39])
 def test_error_right_after_a_row_ends(volume, rows):
     """A malformed frame whose error item follows the last item of row rows-1:
-    the model keeps `rows` complete rows."""
-    _run(SMALL, [(volume, 24 * rows)], [[[rows - 1, 0, rows - 1, 11], [max(0, rows - 12), 12, rows - 1, 23]]])
+    the row of its last item does not count (docs/spec.md section 10), so
+    rows-1 rows are kept and a request on row rows-1 is out of frame."""
+    case, _ = _run(SMALL, [(volume, 24 * rows)],
+                   [[[rows - 1, 0, rows - 1, 11], [max(0, rows - 12), 12, rows - 1, 23]]])
+    assert case.decode["o"](case.expected["o"][0])["error"] == RequestError.OUT_OF_FRAME
 
 
 def test_error_before_any_item(volume):

@@ -5,6 +5,7 @@ import pytest
 
 from brfcore import CoreParams
 from brfcore.model import QuantizedClassifier
+from brfcore.model.detect import sliding_windows
 from brfcore.sim.cases import run_case
 from brfcore.sim.memory_model import MemoryTiming
 from brfcore.sim.system import SystemBench, system_case
@@ -24,8 +25,7 @@ def _model(params, seed):
 
 
 def _windows(shape, side, step):
-    return [[r, c, r + side - 1, c + side - 1] for r in range(0, shape[0] - side + 1, step)
-            for c in range(0, shape[1] - side + 1, step)]
+    return sliding_windows(shape, side, step).tolist()
 
 
 def test_frames_through_the_core(camera):

@@ -1,7 +1,6 @@
 """FPGA flow outputs: constraints, Quartus tree, _hw.tcl, memory images."""
 
 import re
-import shutil
 import subprocess
 
 import numpy as np
@@ -38,7 +37,6 @@ proc set_clock_groups {args} { puts "groups $args" }
 """
 
 
-@pytest.mark.skipif(not shutil.which("tclsh"), reason="no tclsh")
 @pytest.mark.parametrize("kw, preset, periods", [
     ({}, "", {"pixel_clk": 50.0, "clk": 1000 / 300}),
     ({"pixel_mhz": 25, "core_mhz": 200}, "", {"pixel_clk": 40.0, "clk": 5.0}),
@@ -248,7 +246,6 @@ endmodule
 """
 
 
-@pytest.mark.skipif(not shutil.which("iverilog"), reason="no iverilog")
 def test_quartus_tree_of_the_video_input_compiles_and_has_two_clocks(tmp_path):
     from brfcore.hdl.video_input import VideoInput
     out = write_quartus_tree(VideoInput(SMALL), tmp_path, name="video_input",

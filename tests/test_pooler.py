@@ -11,7 +11,7 @@ from brfcore.model import extract_pfv
 from brfcore.model.pool import check_requests, quadrants
 from brfcore.sim.cases import pool_case, run_case
 
-from conftest import assert_matches, learned_dictionary
+from conftest import assert_matches, learned_dictionary, random_rects
 
 SMALL = CoreParams(max_width=48, max_height=40, num_fields=8, max_quadrant=16)
 
@@ -22,10 +22,7 @@ def volume(camera):
 
 
 def _rects(rng, n, shape=(40, 48), side=33):
-    r0, c0 = rng.integers(0, shape[0], n), rng.integers(0, shape[1], n)
-    r1 = np.minimum(shape[0] - 1, r0 + rng.integers(0, side, n))
-    c1 = np.minimum(shape[1] - 1, c0 + rng.integers(0, side, n))
-    return np.stack([r0, c0, r1, c1], 1)
+    return random_rects(rng, n, shape, side)
 
 
 EDGES = [[0, 0, 31, 31], [8, 16, 39, 47], [0, 0, 0, 0], [39, 47, 39, 47], [3, 3, 3, 9],

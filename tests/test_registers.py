@@ -1,6 +1,5 @@
 """The register map: its layout from CoreParams, its checks, and its generated forms."""
 
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -106,7 +105,6 @@ def test_every_legal_extreme_has_a_map(params):
     assert render_markdown(params) and render_c_header(params)
 
 
-@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
 def test_c_header_compiles_and_agrees(tmp_path):
     rmap = RegisterMap()
     checks = [("BRFCORE_CONTROL_OFFSET", rmap.offset("CONTROL")),
