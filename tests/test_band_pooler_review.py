@@ -10,7 +10,7 @@ from brfcore.model.pool import RequestError
 from brfcore.sim.cases import band_case, run_case
 from brfcore.sim.memory_model import BandPoolerBench, MemoryTiming
 
-from conftest import assert_matches
+from conftest import assert_matches, learned_dictionary
 from test_band_pooler import RANDOM_MEMORY, SMALL, _run, volume  # noqa: F401 (a fixture)
 
 
