@@ -15,10 +15,10 @@ answers; reads are pipelined across lines. Legal: everything CoreParams allows.
 
 from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, fifo, wiring
-from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .avalon import avalon_master_signature
+from .pair_ram import PairedRam
 from .pfv_writer import frame_state_signature
 from .summation import pfv_read_signature
 
@@ -40,7 +40,8 @@ class PfvBand(wiring.Component):
     -------
     bus : Out(avalon_master_signature(params, write=False))
     rd0, rd1 : In(pfv_read_signature(params))
-        The summer's two read ports, band word addresses.
+        The summer's two read ports, band word addresses (rd1 reads the word
+        after rd0's: the band RAM is a PairedRam, one copy of the band).
     frame : In(frame_state_signature(params))
         The state of the frame buffer the band is filled from.
     buffer, available : In(1)
@@ -73,9 +74,8 @@ class PfvBand(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        m.submodules.ram = ram = Memory(shape=unsigned(p.num_fields), depth=p.band_words, init=[])
-        for port in (self.rd0, self.rd1):
-            rd = ram.read_port()
+        m.submodules.ram = ram = PairedRam(p.band_words, p.num_fields)
+        for port, rd in ((self.rd0, ram.rd0), (self.rd1, ram.rd1)):
             m.d.comb += [rd.addr.eq(port.addr), rd.en.eq(port.en), port.data.eq(rd.data)]
         m.submodules.flight = flight = fifo.SyncFIFO(
             width=_fetch_layout(p).size, depth=p.mem_pending)
@@ -126,7 +126,7 @@ class PfvBand(wiring.Component):
         p, bus = self.params, self.bus
         head = data.View(_fetch_layout(p), flight.r_data)
         got = Signal(range(p.mem_burst))
-        wr = ram.write_port()
+        wr = ram.wr
         m.d.comb += [wr.addr.eq(head.addr + got), wr.data.eq(bus.readdata),
                      wr.en.eq(bus.readdatavalid)]
         m.d.comb += flight.r_en.eq(bus.readdatavalid & (got == head.count - 1))

@@ -16,10 +16,10 @@ its place.
 
 from amaranth.hdl import Module, Signal, unsigned
 from amaranth.lib import fifo, stream, wiring
-from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .layouts import pixel_tag_layout
+from .pair_ram import PairedRam
 from .requests import RequestChecker, request_layout
 from .summation import QuadrantSummer, result_layout
 from .threshold import pfv_layout
@@ -64,9 +64,8 @@ class FramePooler(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        m.submodules.memory = memory = Memory(
-            shape=unsigned(p.num_fields), depth=p.max_width * p.max_height,
-            init=self._init or [])
+        m.submodules.memory = memory = PairedRam(p.max_width * p.max_height, p.num_fields,
+                                                 init=self._init)
         m.submodules.check = check = RequestChecker(p, tag=self._tag)
         m.submodules.summer = summer = self._summer
         m.submodules.requests = requests = fifo.SyncFIFOBuffered(
@@ -79,11 +78,10 @@ class FramePooler(wiring.Component):
         m.d.comb += self.level.eq(requests.level)
         wiring.connect(m, summer.o, wiring.flipped(self.o))
         m.d.comb += [check.width.eq(self.width), check.height.eq(self.height)]
-        for port in (summer.rd0, summer.rd1):
-            rd = memory.read_port()
+        for port, rd in ((summer.rd0, memory.rd0), (summer.rd1, memory.rd1)):
             m.d.comb += [rd.addr.eq(port.addr), rd.en.eq(port.en), port.data.eq(rd.data)]
 
-        wr = memory.write_port()
+        wr = memory.wr
         item, tag = self.pfv.payload, self.pfv.payload.tag
         m.d.comb += [self.pfv.ready.eq(1), wr.addr.eq(tag.row * p.max_width + tag.col),
                      wr.data.eq(item.pfv), wr.en.eq(self.pfv.valid & ~tag.error)]
