@@ -40,6 +40,7 @@ _RANGES = {
     "request_depth": (1, 65536),
     "mem_burst": (1, 256),
     "mem_pending": (1, 64),
+    "sum_lanes": (1, 64),
 }
 
 _SPARSITY_LIMIT = 4  # |m| < 4: beyond it every threshold is saturated anyway
@@ -84,6 +85,10 @@ class CoreParams:
         Words of an external-memory burst (Avalon-MM burstcount), 1..256.
     mem_pending : int
         Read bursts the external-memory master keeps in flight, 1..64.
+    sum_lanes : int
+        Pixels of a quadrant row the summation counts per cycle (the PFV RAM
+        in as many banks, one copy of the data): a power of two, 1..64. The
+        paper reads 2; 16 covers a 32-pixel quadrant row in two cycles.
     """
 
     patch_size: int = 4
@@ -102,6 +107,7 @@ class CoreParams:
     band_lines: int = field(default=None)
     mem_burst: int = 32
     mem_pending: int = 8
+    sum_lanes: int = 16
 
     def __post_init__(self):
         for name, (lo, hi) in _RANGES.items():
@@ -110,6 +116,9 @@ class CoreParams:
                 raise TypeError(f"{name} must be an integer, not {value!r}")
             if not lo <= value <= hi:
                 raise ValueError(f"{name} = {value} is out of range: allowed {lo}..{hi}")
+        if self.sum_lanes & (self.sum_lanes - 1):
+            raise ValueError(f"sum_lanes = {self.sum_lanes} is not a power of two: allowed "
+                             f"1, 2, 4, 8, 16, 32, 64")
         if self.max_width < self.patch_size or self.max_height < self.patch_size:
             raise ValueError(
                 f"max_width x max_height = {self.max_width}x{self.max_height} is smaller "

@@ -18,7 +18,7 @@ from amaranth.lib import data, fifo, wiring
 from amaranth.lib.wiring import In, Out
 
 from .avalon import avalon_master_signature
-from .pair_ram import PairedRam
+from .banked_ram import BankedRam
 from .pfv_writer import frame_state_signature
 from .summation import pfv_read_signature
 
@@ -39,9 +39,9 @@ class PfvBand(wiring.Component):
     Members
     -------
     bus : Out(avalon_master_signature(params, write=False))
-    rd0, rd1 : In(pfv_read_signature(params))
-        The summer's two read ports, band word addresses (rd1 reads the word
-        after rd0's: the band RAM is a PairedRam, one copy of the band).
+    rd : In(pfv_read_signature(params))
+        The summer's read port, band word addresses (the band RAM is a
+        BankedRam of sum_lanes banks, one copy of the band).
     frame : In(frame_state_signature(params))
         The state of the frame buffer the band is filled from.
     buffer, available : In(1)
@@ -62,8 +62,7 @@ class PfvBand(wiring.Component):
         rows = range(params.max_height + 1)
         super().__init__({
             "bus": Out(avalon_master_signature(params, write=False)),
-            "rd0": In(pfv_read_signature(params)),
-            "rd1": In(pfv_read_signature(params)),
+            "rd": In(pfv_read_signature(params)),
             "frame": In(frame_state_signature(params)),
             "buffer": In(1), "available": In(1),
             "slide": In(1), "rebase": In(1), "to": In(rows), "hold": In(1),
@@ -74,9 +73,9 @@ class PfvBand(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        m.submodules.ram = ram = PairedRam(p.band_words, p.num_fields)
-        for port, rd in ((self.rd0, ram.rd0), (self.rd1, ram.rd1)):
-            m.d.comb += [rd.addr.eq(port.addr), rd.en.eq(port.en), port.data.eq(rd.data)]
+        m.submodules.ram = ram = BankedRam(p.band_words, p.num_fields, p.sum_lanes)
+        m.d.comb += [ram.rd.addr.eq(self.rd.addr), ram.rd.count.eq(self.rd.count),
+                     self.rd.data.eq(ram.rd.data), self.rd.mask.eq(ram.rd.mask)]
         m.submodules.flight = flight = fifo.SyncFIFO(
             width=_fetch_layout(p).size, depth=p.mem_pending)
 

@@ -89,8 +89,7 @@ class BandPooler(wiring.Component):
         wiring.connect(m, writer.bus, arbiter.writer)
         wiring.connect(m, band.bus, arbiter.reader)
         wiring.connect(m, arbiter.bus, wiring.flipped(self.mem))
-        wiring.connect(m, summer.rd0, band.rd0)
-        wiring.connect(m, summer.rd1, band.rd1)
+        wiring.connect(m, summer.rd, band.rd)
         wiring.connect(m, summer.o, wiring.flipped(self.o))
         m.d.comb += [requests.w_data.eq(self.i.payload), requests.w_en.eq(self.i.valid),
                      self.i.ready.eq(requests.w_rdy), self.level.eq(requests.level),

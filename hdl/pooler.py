@@ -19,7 +19,7 @@ from amaranth.lib import fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .layouts import pixel_tag_layout
-from .pair_ram import PairedRam
+from .banked_ram import BankedRam
 from .requests import RequestChecker, request_layout
 from .summation import QuadrantSummer, result_layout
 from .threshold import pfv_layout
@@ -64,8 +64,8 @@ class FramePooler(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        m.submodules.memory = memory = PairedRam(p.max_width * p.max_height, p.num_fields,
-                                                 init=self._init)
+        m.submodules.memory = memory = BankedRam(p.max_width * p.max_height, p.num_fields,
+                                                 p.sum_lanes, init=self._init)
         m.submodules.check = check = RequestChecker(p, tag=self._tag)
         m.submodules.summer = summer = self._summer
         m.submodules.requests = requests = fifo.SyncFIFOBuffered(
@@ -78,8 +78,7 @@ class FramePooler(wiring.Component):
         m.d.comb += self.level.eq(requests.level)
         wiring.connect(m, summer.o, wiring.flipped(self.o))
         m.d.comb += [check.width.eq(self.width), check.height.eq(self.height)]
-        for port, rd in ((summer.rd0, memory.rd0), (summer.rd1, memory.rd1)):
-            m.d.comb += [rd.addr.eq(port.addr), rd.en.eq(port.en), port.data.eq(rd.data)]
+        wiring.connect(m, summer.rd, memory.rd)
 
         wr = memory.wr
         item, tag = self.pfv.payload, self.pfv.payload.tag

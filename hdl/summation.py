@@ -1,17 +1,18 @@
 """Feature summation: the 4K-element FV of a checked request (docs/spec.md §5).
 
 For each quadrant in turn, the PFVs of its pixels are read from a PFV memory,
-two pixels per cycle through two read ports (as the paper's dual-ported
-internal RAM), and counted into K accumulators saturating at 2^fv_bits - 1;
-the quadrant's counts then move into its quarter of the result. Pixel (r, c)
-is at address r * stride + c (stride = max_width), or, reading a band of
-`band_lines` lines (hdl.band), at slot(r) * stride + c with slot(r) = lo_slot +
-r - lo mod band_lines, lo and lo_slot held while `reading`. A request with an error
-code is answered with that code and FV = 0, walked as four empty quadrants
-(so that the result register needs no clearing logic).
+`sum_lanes` pixels of a row per cycle through one banked read port
+(hdl.banked_ram; the paper reads two through a dual-ported RAM), and counted
+into K accumulators saturating at 2^fv_bits - 1; the quadrant's counts then
+move into its quarter of the result. Pixel (r, c) is at address r * stride + c
+(stride = max_width), or, reading a band of `band_lines` lines (hdl.band), at
+slot(r) * stride + c with slot(r) = lo_slot + r - lo mod band_lines, lo and
+lo_slot held while `reading`. A request with an error code is answered with
+that code and FV = 0, walked as four empty quadrants (so that the result
+register needs no clearing logic).
 
-Cycles per request, from its acceptance to its result being valid:
-    2 + sum over the 4 quadrants of (rows * ceil(cols / 2) + 1)
+Cycles per request, from its acceptance to its result being valid (L = sum_lanes):
+    2 + sum over the 4 quadrants of (rows * ceil(cols / L) + 1)
 (an empty quadrant counts 1, so a request with an error takes 6), and the next
 request is taken on the cycle its predecessor's result is. Legal: everything
 CoreParams allows.
@@ -21,6 +22,8 @@ from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
+from .arith import column_counts
+from .banked_ram import banked_read_signature
 from .requests import checked_layout
 
 __all__ = ["QuadrantSummer", "result_layout", "pfv_read_signature", "summer_cycles"]
@@ -35,20 +38,18 @@ def result_layout(params, tag=unsigned(0)):
 
 
 def pfv_read_signature(params):
-    """A synchronous read port of the PFV memory: data one cycle after addr/en."""
-    return wiring.Signature({
-        "addr": Out(range(params.max_width * params.max_height)),
-        "en": Out(1),
-        "data": In(params.num_fields),
-    })
+    """The summer's read port of a BankedRam of PFVs: sum_lanes words a cycle."""
+    return banked_read_signature(params.max_width * params.max_height, params.num_fields,
+                                 params.sum_lanes)
 
 
-def summer_cycles(quadrant_sizes):
+def summer_cycles(quadrant_sizes, lanes):
     """The cycle model: cycles from accepting a request to its result, for
-    [(rows, cols)] of its four quadrants (None for a request with an error)."""
+    [(rows, cols)] of its four quadrants (None for a request with an error),
+    counting `lanes` pixels a cycle."""
     if quadrant_sizes is None:
         quadrant_sizes = [(0, 0)] * 4
-    return 2 + sum(rows * -(-cols // 2) + 1 if rows and cols else 1
+    return 2 + sum(rows * -(-cols // lanes) + 1 if rows and cols else 1
                    for rows, cols in quadrant_sizes)
 
 
@@ -59,8 +60,8 @@ class QuadrantSummer(wiring.Component):
     -------
     i : In(stream.Signature(checked_layout(params, tag)))
     o : Out(stream.Signature(result_layout(params, tag)))
-    rd0, rd1 : Out(pfv_read_signature(params))
-        Two read ports of the PFV memory.
+    rd : Out(pfv_read_signature(params))
+        The read port of the PFV memory (a BankedRam).
     reading : Out(1)
         A request's reads are under way.
     lo, lo_slot : In (with band_lines)
@@ -72,8 +73,7 @@ class QuadrantSummer(wiring.Component):
         members = {
             "i": In(stream.Signature(checked_layout(params, tag))),
             "o": Out(stream.Signature(result_layout(params, tag))),
-            "rd0": Out(pfv_read_signature(params)),
-            "rd1": Out(pfv_read_signature(params)),
+            "rd": Out(pfv_read_signature(params)),
             "reading": Out(1),
         }
         if band_lines is not None:
@@ -91,7 +91,7 @@ class QuadrantSummer(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         p = self.params
-        k, stride, top = p.num_fields, p.max_width, p.fv_max
+        k, stride, top, lanes = p.num_fields, p.max_width, p.fv_max, p.sum_lanes
         req = Signal.like(self.i.payload)
         quad = req.quadrants
         q = Signal(range(5))               # quadrant being read; 4 = all done
@@ -102,8 +102,8 @@ class QuadrantSummer(wiring.Component):
         last_slot = p.max_height if self.band_lines is None else self.band_lines - 1
         running = self.reading
         acc = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
-        # what the reads of the last cycle bring: one or two pixels, a quadrant end
-        got0, got1, finish, finish_q = Signal(), Signal(), Signal(), Signal(2)
+        # what the reads of the last cycle bring: a quadrant end
+        finish, finish_q = Signal(), Signal(2)
 
         ra, rb, ca, cb = (Signal(p.row_bits + 1), Signal(p.row_bits + 1),
                           Signal(p.col_bits + 1), Signal(p.col_bits + 1))
@@ -125,8 +125,13 @@ class QuadrantSummer(wiring.Component):
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
 
-        # issue the reads of this cycle
-        m.d.sync += [got0.eq(0), got1.eq(0), finish.eq(0)]
+        # issue the reads of this cycle (continuous assignments, so that a
+        # 4-state simulator sees count 0 from time 0, not X until the first request)
+        row_end = c + lanes >= cb
+        reads = running & ~empty & (r < rb)
+        m.d.comb += [self.rd.addr.eq(base + c),
+                     self.rd.count.eq(Mux(reads, Mux(row_end, cb - c, lanes), 0))]
+        m.d.sync += finish.eq(0)
         with m.If(running):
             with m.If(empty | (r >= rb)):
                 m.d.sync += [finish.eq(1), finish_q.eq(q)]
@@ -142,24 +147,21 @@ class QuadrantSummer(wiring.Component):
                                              slot.eq(start), base.eq(start * stride)]
                 m.d.sync += q.eq(nxt)
             with m.Else():
-                m.d.comb += [self.rd0.addr.eq(base + c), self.rd0.en.eq(1),
-                             self.rd1.addr.eq(base + c + 1), self.rd1.en.eq(c + 1 < cb)]
-                m.d.sync += [got0.eq(1), got1.eq(c + 1 < cb)]
-                with m.If(c + 2 >= cb):
+                with m.If(row_end):
                     m.d.sync += [c.eq(ca), r.eq(r + 1)]
                     with m.If(slot == last_slot):
                         m.d.sync += [slot.eq(0), base.eq(0)]
                     with m.Else():
                         m.d.sync += [slot.eq(slot + 1), base.eq(base + stride)]
                 with m.Else():
-                    m.d.sync += c.eq(c + 2)
+                    m.d.sync += c.eq(c + lanes)
 
         # count what arrived; at a quadrant's end move the counts into the result
-        bits0 = self.rd0.data & got0.replicate(k)
-        bits1 = self.rd1.data & got1.replicate(k)
+        words = [self.rd.data[b] & self.rd.mask[b].replicate(k) for b in range(lanes)]
+        arrived = column_counts(m, words)                # per field, of this cycle's pixels
         counted = Signal(data.ArrayLayout(unsigned(p.fv_bits), k))
         for j in range(k):
-            total = acc[j] + bits0[j] + bits1[j]
+            total = acc[j] + arrived[j]
             m.d.comb += counted[j].eq(Mux(total > top, top, total) if p.fv_saturates else total)
         fv_bits = len(counted.as_value())
         fv = self.o.payload.fv.as_value()

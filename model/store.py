@@ -35,8 +35,9 @@ def request_cycles(rect, params):
     from ..hdl.summation import summer_cycles
     from .pool import quadrants
     if check_requests([rect], (params.max_height, params.max_width), params)[0]:
-        return summer_cycles(None)
-    return summer_cycles([(rb - ra, cb - ca) for ra, rb, ca, cb in quadrants([rect])[0]])
+        return summer_cycles(None, params.sum_lanes)
+    return summer_cycles([(rb - ra, cb - ca) for ra, rb, ca, cb in quadrants([rect])[0]],
+                         params.sum_lanes)
 
 
 class _Fetcher:
@@ -131,7 +132,7 @@ def band_schedule(rects, params, frame_shape, *, latency, start, lines_ready=Non
                     fill(quiet + 1)
                 elif top > lo:
                     lo = top                        # slide once the reads are done
-                    fill(reads_end + 1)
+                    fill(max(reads_end, visible) + 1)
                 accept = max(free, fetch.filled_at[bottom])
         cycles = request_cycles(rect, p)
         results.append(accept + cycles)

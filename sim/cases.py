@@ -227,7 +227,7 @@ def _frame_words(params, frame, dictionary, video, layout):
 
 def _largest_request_cycles(params):
     from ..hdl.summation import summer_cycles
-    return summer_cycles([(params.max_quadrant, params.max_quadrant)] * 4)
+    return summer_cycles([(params.max_quadrant, params.max_quadrant)] * 4, params.sum_lanes)
 
 
 def _describe_pfv(layout, word):

@@ -71,16 +71,18 @@ def test_burst_and_pending(volume, burst, pending):
     _run(p, [volume], [np.concatenate([WINDOWS[::3], BAD[:2]])], idle=0.1, seed=burst)
 
 
-@pytest.mark.parametrize("band_lines, burst, pending, latency, order", [
-    (12, 4, 2, 3, "windows"),     # every band move waits for 4 lines
-    (14, 4, 1, 9, "windows"),     # 2 lines prefetched; one burst in flight: latency-bound
-    (16, 8, 3, 5, "windows"),     # the band runs ahead: no wait at all
-    (12, 4, 2, 3, "sorted"),
-    (20, 8, 3, 7, "random"),      # rebases: the band goes back up
+@pytest.mark.parametrize("band_lines, burst, pending, latency, order, lanes", [
+    (12, 4, 2, 3, "windows", 16),     # every band move waits for 4 lines
+    (14, 4, 1, 9, "windows", 16),     # 2 lines prefetched; one burst in flight: latency-bound
+    (16, 8, 3, 5, "windows", 2),      # the band runs ahead of a 2-lane summer: no wait at all
+    (16, 8, 3, 5, "windows", 16),     # ... but not of a 16-lane one: fetch-bound
+    (12, 4, 2, 3, "sorted", 4),
+    (20, 8, 3, 7, "random", 1),       # rebases: the band goes back up
 ])
-def test_cycle_model(volume, band_lines, burst, pending, latency, order):
+def test_cycle_model(volume, band_lines, burst, pending, latency, order, lanes):
     """Result cycles equal model.store.band_schedule for a wait-free memory."""
-    p = SMALL.replace(band_lines=band_lines, mem_burst=burst, mem_pending=pending)
+    p = SMALL.replace(band_lines=band_lines, mem_burst=burst, mem_pending=pending,
+                      sum_lanes=lanes)
     rects = WINDOWS if order == "windows" else _rects(np.random.default_rng(band_lines), 30)
     if order == "sorted":
         rects = rects[np.argsort(rects[:, 0], kind="stable")]
@@ -94,8 +96,10 @@ def test_cycle_model(volume, band_lines, burst, pending, latency, order):
     model = band_schedule(rects, p, (40, 24), latency=latency,
                           start=out[0] - request_cycles(rects[0], p))
     assert out == model
-    if band_lines == 16:       # a slide of 4 lines is prefetched: requests back to back
-        assert [b - a for a, b in zip(out, out[1:])] == [request_cycles(r, p) for r in rects[1:]]
+    back_to_back = [b - a for a, b in zip(out, out[1:])] == [request_cycles(r, p)
+                                                               for r in rects[1:]]
+    if band_lines == 16:       # a slide of 4 lines is prefetched in time for 2 lanes only
+        assert back_to_back == (lanes == 2)
 
 
 def test_next_frame_waits_for_its_buffer(volume):

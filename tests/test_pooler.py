@@ -30,19 +30,20 @@ EDGES = [[0, 0, 31, 31], [8, 16, 39, 47], [0, 0, 0, 0], [39, 47, 39, 47], [3, 3,
          [6, 6, 6, 5], [0, 0, 39, 47]]
 
 
-def _run(volume, rects, **kw):
-    case = pool_case(SMALL, volume, rects, **kw)
-    dut = FramePooler(SMALL, tag=unsigned(8), init=case.memory, size=case.frame_size)
+def _run(volume, rects, params=SMALL, **kw):
+    case = pool_case(params, volume, rects, **kw)
+    dut = FramePooler(params, tag=unsigned(8), init=case.memory, size=case.frame_size)
     result = run_case(case, dut, "amaranth")
     assert_matches(case, result)
     return case, result
 
 
-def test_random_and_edge_requests(volume):
+@pytest.mark.parametrize("lanes", [1, 2, 16])
+def test_random_and_edge_requests(volume, lanes):
     rects = np.concatenate([_rects(np.random.default_rng(1), 25), EDGES])
     codes = check_requests(rects, (40, 48), SMALL)
     assert set(codes.tolist()) == {0, 1, 2, 3}                 # every kind of answer
-    _run(volume, rects, idle=0.3, backpressure=0.3, seed=2)
+    _run(volume, rects, SMALL.replace(sum_lanes=lanes), idle=0.3, backpressure=0.3, seed=2)
 
 
 def test_a_full_request_fifo_holds_the_requester(volume):
@@ -62,15 +63,17 @@ def test_detection_pattern(volume):
     _run(volume, rects, backpressure=0.2, seed=3)
 
 
-def test_cycle_model(volume):
+@pytest.mark.parametrize("lanes", [1, 4, 16])
+def test_cycle_model(volume, lanes):
+    p = SMALL.replace(sum_lanes=lanes)
     rects = np.concatenate([_rects(np.random.default_rng(4), 8), EDGES])
-    case, result = _run(volume, rects)
+    case, result = _run(volume, rects, p)
     codes = check_requests(rects, (40, 48), SMALL)
     spans = [None if code else [(int(b - a), int(d - c)) for a, b, c, d in q]
              for code, q in zip(codes, quadrants(rects))]
     out = result.output_cycles["o"]
-    assert out[0] == FramePooler.request_latency + summer_cycles(spans[0])
-    assert [b - a for a, b in zip(out, out[1:])] == [summer_cycles(s) for s in spans[1:]]
+    assert out[0] == FramePooler.request_latency + summer_cycles(spans[0], lanes)
+    assert [b - a for a, b in zip(out, out[1:])] == [summer_cycles(s, lanes) for s in spans[1:]]
 
 
 def test_frame_written_from_the_extractor_stream(camera):

@@ -1,0 +1,24 @@
+"""The yosys resource flow: what it is given, and that a banked band RAM is one copy."""
+
+from brfcore import CoreParams
+from brfcore.resources import strip_zero_memory_init, synthesize
+
+
+def test_only_all_zero_memory_inits_are_stripped():
+    verilog = ("  reg [22:0] fifo [1:0];\n  initial begin\n    fifo[0] = 23'h000000;\n"
+               "    fifo[1] = 23'h000000;\n  end\n"
+               "  initial begin\n    dict[0] = 16'h00a0;\n    dict[1] = 16'h0000;\n  end\n")
+    assert strip_zero_memory_init(verilog) == (
+        "  reg [22:0] fifo [1:0];\n"
+        "  initial begin\n    dict[0] = 16'h00a0;\n    dict[1] = 16'h0000;\n  end\n")
+
+
+def test_band_ram_is_one_block_per_bank(tmp_path):
+    """Four banks of 256 x 20 bits: four M10K (one copy), not eight (a copy per read)."""
+    from brfcore.hdl.band import PfvBand
+    p = CoreParams(num_fields=20, max_width=64, max_height=32, max_quadrant=8, band_lines=16,
+                   sum_lanes=4)
+    assert p.band_words == 1024
+    doc = synthesize(PfvBand(p), "band", tmp_path)
+    assert doc["m10k"] == 4
+    assert doc["luts"] > 0 and doc["ffs"] > 0
