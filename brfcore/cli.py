@@ -271,10 +271,15 @@ def cmd_quartus(args):
     out = write_quartus_tree(_core(params, args), args.output, pixel_mhz=args.pixel_mhz,
                              core_mhz=args.core_mhz, clock_of={"video": "pixel"},
                              properties={"csr": {"readLatency": 1}})
-    images = write_memory_images(out / "mem", params,
-                                 dictionary=_dictionary(args.dictionary, params))
+    dictionary = _dictionary(args.dictionary, params)
+    from .model.detect import train_face_detector
+    classifier, _ = train_face_detector(dictionary, params, window=32)
+    images = write_memory_images(out / "mem", params, dictionary=dictionary,
+                                 classifier=classifier)
     print(f"wrote {out}: brfcore_core.qsf/.sdc/.v, build scripts, brfcore_core_hw.tcl, "
-          f"{len(images)} memory images in mem/")
+          f"{len(images)} memory images in mem/ (the dictionary, and the default "
+          f"classifier: the 32 x 32 face detector of model.detect, 2 of "
+          f"{params.num_classes} rows)")
 
 
 def cmd_registers(args):

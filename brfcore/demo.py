@@ -113,7 +113,8 @@ def _core_run(out, dictionary, simulator, size, fpga):
         tree = write_quartus_tree(Core(full, dictionary=dictionary), out / "quartus",
                                   clock_of={"video": "pixel"},
                                   properties={"csr": {"readLatency": 1}})
-        write_memory_images(tree / "mem", full, dictionary=dictionary)
+        face, _ = train_face_detector(dictionary, full, window=32)
+        write_memory_images(tree / "mem", full, dictionary=dictionary, classifier=face)
         report["quartus_tree"] = str(tree)
         report["fpga_outputs_s"] = round(time.perf_counter() - start, 1)
     model, accuracy = train_face_detector(dictionary, params, window=32)

@@ -78,3 +78,28 @@ def test_core_in_verilog(camera, simulator):
     dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20),
                       video_clock=video_clock)
     assert_matches(case, run_case(case, dut, simulator))
+
+
+@pytest.mark.full
+def test_full_frames_on_verilator(camera):
+    """The paper's configuration (640 x 512, K = 100, J = 10, R = 64): two real
+    frames back to back, each with the detection pattern (64 x 64 windows,
+    step 32) and random rectangles of all sizes, random memory timing, idle
+    video and result backpressure; every FV, likelihood, label and status
+    counter against the model."""
+    from brfcore.model import default_dictionary
+    from brfcore.model.images import benchmark_frame
+    from conftest import random_rects
+    p = CoreParams()
+    frames = [benchmark_frame(), np.pad(camera, ((0, 0), (64, 64)), mode="reflect")]
+    rng = np.random.default_rng(11)
+    groups = []
+    for frame in frames:
+        rects = np.concatenate([sliding_windows(frame.shape, 64, 32),
+                                random_rects(rng, 60, frame.shape, 64),
+                                [[0, 0, 511, 70], [5, 5, 3, 9], [500, 600, 520, 630]]])
+        groups.append(rects[np.argsort(rects[:, 0], kind="stable")].tolist())
+    case = system_case(p, default_dictionary(), _model(p, 4), frames, groups, idle=0.05,
+                       backpressure=0.2, seed=12)
+    dut = SystemBench(p, timing=MemoryTiming(wait=20, latency=20, spread=10, gap=50))
+    assert_matches(case, run_case(case, dut, "verilator"))

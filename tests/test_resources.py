@@ -22,3 +22,9 @@ def test_band_ram_is_one_block_per_bank(tmp_path):
     doc = synthesize(PfvBand(p), "band", tmp_path)
     assert doc["m10k"] == 4
     assert doc["luts"] > 0 and doc["ffs"] > 0
+    report = tmp_path / "band.stat.json"
+    made = report.stat().st_mtime_ns
+    assert synthesize(PfvBand(p), "band", tmp_path) == doc        # the same Verilog: reused
+    assert report.stat().st_mtime_ns == made
+    synthesize(PfvBand(p.replace(sum_lanes=2)), "band", tmp_path)  # other Verilog: run again
+    assert report.stat().st_mtime_ns != made
