@@ -54,13 +54,17 @@ def synthesize(component, name, workdir="build/resources"):
     work.mkdir(parents=True, exist_ok=True)
     verilog, source, report = (strip_zero_memory_init(emit_verilog(component, name)),
                                work / f"{name}.v", work / f"{name}.stat.json")
-    fresh = (source.exists() and report.exists() and source.read_text() == verilog
+    # a block of an IP core has no IO pads (and abc9 aborts on a block with thousands)
+    script = (f"read_verilog {name}.v; synth_intel_alm -family cyclonev -noiopad -top {name}; "
+              f"tee -q -o {name}.stat.json stat -json")
+    recipe = work / f"{name}.ys"
+    fresh = (source.exists() and report.exists() and recipe.exists()
+             and source.read_text() == verilog and recipe.read_text() == script
              and report.stat().st_mtime >= source.stat().st_mtime)
-    if not fresh:                          # the same Verilog keeps its last report
+    if not fresh:                          # the same Verilog and script keep their report
         report.unlink(missing_ok=True)
         source.write_text(verilog)
-        script = (f"read_verilog {name}.v; synth_intel_alm -family cyclonev -top {name}; "
-                  f"tee -q -o {name}.stat.json stat -json")
+        recipe.write_text(script)
         run = subprocess.run([_yosys(), "-q", "-p", script], cwd=work, capture_output=True,
                              text=True)
         if run.returncode != 0:
