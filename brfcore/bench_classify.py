@@ -55,7 +55,8 @@ import numpy as np
 from .params import CoreParams
 
 __all__ = ["CIFAR_ZIP", "KTH_ZIP", "PAPER", "find_archive", "read_cifar", "read_kth",
-           "lbp_codes", "lbp_quadrant_features", "quadrant_pixel_counts", "run", "main",
+           "lbp_codes", "lbp_quadrant_features", "quadrant_pixel_counts", "choose_c", "run",
+           "main",
            "add_arguments", "run_from_args"]
 
 CIFAR_ZIP = "cifar10-jpeg.zip"
@@ -93,6 +94,8 @@ DEFAULT_TRAIN = 1000
 DEFAULT_TEST = 1000
 DEFAULT_PATCHES = 100_000
 DEFAULT_FOLDS = 4
+C_GRID = (0.01, 0.1, 1.0)                 # the SVM's C is chosen from these ...
+CV_FOLDS = 3                              # ... by 3-fold CV on the training set
 
 
 # -- data ----------------------------------------------------------------------------
@@ -285,16 +288,49 @@ def _encode_any(variant, images, fields, params, normalize):
     return out
 
 
-def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=1.0):
-    """Float and quantized test accuracy of the project's SVM; flags non-convergence."""
+def choose_c(fvs, labels, params, seed, grid=C_GRID, folds=CV_FOLDS):
+    """(C, {C: mean accuracy}): the C of `grid` with the best stratified
+    `folds`-fold cross-validated accuracy (float SVM) on the training set
+    alone; a tie goes to the smaller C."""
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.model_selection import StratifiedKFold
+    from .model import train_classifier
+    labels = np.asarray(labels)
+    folds = max(2, min(folds, int(np.bincount(labels).min())))
+    split = list(StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
+                 .split(np.zeros(len(labels)), labels))
+    scores = {}
+    for c in sorted(grid):
+        accs = []
+        for tr, va in split:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                training = train_classifier(fvs[tr], labels[tr], params, c=c, seed=seed)
+            accs.append(float(np.mean(training.predict_float(fvs[va]) == labels[va])))
+        scores[c] = float(np.mean(accs))
+    best = max(scores.values())
+    return min(c for c, a in scores.items() if a == best), scores
+
+
+def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=None,
+              grid=C_GRID):
+    """Float and quantized test accuracy of the project's SVM; flags
+    non-convergence. c = None: C chosen by choose_c on the training set."""
     from sklearn.exceptions import ConvergenceWarning
     from .model import train_classifier
+    train_fv, train_labels = np.asarray(train_fv), np.asarray(train_labels)
+    cv = None
+    if c is None:
+        c, cv = choose_c(train_fv, train_labels, params, seed, grid)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         training = train_classifier(train_fv, train_labels, params, c=c, seed=seed)
     result = training.accuracy(test_fv, test_labels)
     result["train_accuracy"] = float(np.mean(training.predict_float(train_fv) == train_labels))
     result["converged"] = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
+    result["c"] = c
+    if cv is not None:
+        result["cv_accuracy"] = {str(k): round(v, 4) for k, v in cv.items()}
     return result
 
 
@@ -303,7 +339,7 @@ def _log(verbose, message):
         print(message, file=sys.stderr, flush=True)
 
 
-def _fig5(train, test, ks, patches, seed, verbose, c):
+def _fig5(train, test, ks, patches, seed, verbose, c, grid):
     (xtr, ytr), (xte, yte) = train, test
     table, details = {v: {} for v in VARIANTS}, {v: {} for v in VARIANTS}
     for k in ks:
@@ -317,7 +353,7 @@ def _fig5(train, test, ks, patches, seed, verbose, c):
             fields = learned_fields[kind]
             learned = time.perf_counter()
             acc = _classify(_encode(variant, xtr, fields, params), ytr,
-                            _encode(variant, xte, fields, params), yte, params, seed, c)
+                            _encode(variant, xte, fields, params), yte, params, seed, c, grid)
             table[variant][str(k)] = round(acc["accuracy_float"], 4)
             if variant == "binary2":       # integer features: the core's class matrix applies
                 extra = {"accuracy_quantized": round(acc["accuracy_quantized"], 4),
@@ -326,15 +362,16 @@ def _fig5(train, test, ks, patches, seed, verbose, c):
                 extra = {}
             details[variant][str(k)] = {
                 "train_accuracy": round(acc["train_accuracy"], 4),
-                "converged": acc["converged"],
+                "converged": acc["converged"], "c": acc["c"],
+                **({"cv_accuracy": acc["cv_accuracy"]} if "cv_accuracy" in acc else {}),
                 "learn_seconds": round(learned - start, 2),
                 "seconds": round(time.perf_counter() - start, 2), **extra}
             _log(verbose, f"cifar10 {variant:8s} K={k:4d}: {acc['accuracy_float']:.4f} "
-                          f"({time.perf_counter() - start:.1f} s)")
+                          f"C = {acc['c']} ({time.perf_counter() - start:.1f} s)")
     return table, details
 
 
-def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c):
+def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c, grid):
     """(lbp accuracy, brf accuracy, brf details) on one train / test split."""
     k = LBP_BINS                                          # 4 * K = 4 * (P + 2) features
     params = _params(k, [img.shape for img in list(train_images) + list(test_images)])
@@ -342,29 +379,33 @@ def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c
     if normalize:
         lbp_tr, lbp_te = (_as_frequencies(f, [lbp_pixel_counts(img.shape) for img in imgs])
                           for f, imgs in ((lbp_tr, train_images), (lbp_te, test_images)))
-    lbp = _classify(lbp_tr, ytr, lbp_te, yte, params, seed, c)
+    lbp = _classify(lbp_tr, ytr, lbp_te, yte, params, seed, c, grid)
     fields = _learn("binary1", train_images, params, patches, seed)
     brf = _classify(_encode_any("binary1", train_images, fields, params, normalize), ytr,
                     _encode_any("binary1", test_images, fields, params, normalize), yte,
-                    params, seed, c)
+                    params, seed, c, grid)
     return lbp, brf
 
 
-def _kth(path, patches, seed, folds, verbose, c):
+def _kth(path, patches, seed, folds, verbose, c, grid):
     from sklearn.model_selection import StratifiedKFold
     images, labels, classes = read_kth(path)
     split = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
-    lbp_acc, brf_acc = [], []
+    lbp_acc, brf_acc, lbp_cs, brf_cs = [], [], [], []
     for fold, (tr, te) in enumerate(split.split(np.zeros(len(labels)), labels)):
         lbp, brf = _lbp_vs_brf([images[i] for i in tr], labels[tr],
-                               [images[i] for i in te], labels[te], patches, seed + fold, True, c)
+                               [images[i] for i in te], labels[te], patches, seed + fold, True, c,
+                               grid)
         lbp_acc.append(lbp["accuracy_float"])
         brf_acc.append(brf["accuracy_float"])
+        lbp_cs.append(lbp["c"])
+        brf_cs.append(brf["c"])
         _log(verbose, f"kth-tips fold {fold}: lbp {lbp_acc[-1]:.4f} brf {brf_acc[-1]:.4f}")
     return {"lbp": round(float(np.mean(lbp_acc)), 4), "brf": round(float(np.mean(brf_acc)), 4),
             "features": 4 * LBP_BINS, "images": int(len(labels)),
             "lbp_folds": [round(a, 4) for a in lbp_acc],
             "brf_folds": [round(a, 4) for a in brf_acc],
+            "lbp_c": lbp_cs, "brf_c": brf_cs,
             "protocol": f"stratified {folds}-fold cross-validation over {len(labels)} images, "
                         f"{len(classes)} classes; quadrant histograms as frequencies"}
 
@@ -372,12 +413,15 @@ def _kth(path, patches, seed, folds, verbose, c):
 # -- the benchmark -----------------------------------------------------------------------
 def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST, seed=0,
         out_dir="build/bench/classify", patches=DEFAULT_PATCHES, lbp=True,
-        kth_folds=DEFAULT_FOLDS, c=1.0, plot=True, verbose=False):
+        kth_folds=DEFAULT_FOLDS, c=None, c_grid=C_GRID, plot=True, verbose=False):
     """Run Fig. 5 (and, with lbp, Fig. 6); write classify.json and classify.png to out_dir.
 
     Returns the JSON document: {"cifar10": {variant: {K: accuracy}}, "lbp":
     {dataset: {"lbp", "brf", "features"}}, "paper", "samples", "details",
     "seconds"}. Accuracies are fractions of the test images (float SVM).
+    c = None (the default): the SVM's C of every configuration is chosen from
+    c_grid by CV_FOLDS-fold cross-validation on its training set (choose_c)
+    and reported beside it ("c"); a number: that C everywhere.
     """
     from threadpoolctl import threadpool_limits
     for name, value, low in (("train", train, 2), ("test", test, 1), ("patches", patches, 1),
@@ -399,29 +443,33 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         xte, yte, _ = read_cifar(cifar, "test", test, seed)
         _log(verbose, f"cifar10: {len(xtr)} train, {len(xte)} test images read "
                       f"({time.perf_counter() - start:.1f} s)")
-        table, details = _fig5((xtr, ytr), (xte, yte), ks, patches, seed, verbose, c)
+        table, details = _fig5((xtr, ytr), (xte, yte), ks, patches, seed, verbose, c, c_grid)
         doc = {"cifar10": table, "lbp": {}, "paper": PAPER,
                "samples": {"cifar10": {"train": int(len(xtr)), "test": int(len(xte)),
                                        "classes": classes, "greyscale": True}},
                "details": {"cifar10": details},
                "settings": {"patch_size": PATCH_SIZE, "ks": ks, "patches": patches,
-                            "seed": seed, "c": c,
+                            "seed": seed, "c": "cv" if c is None else c,
+                            "c_grid": list(c_grid), "cv_folds": CV_FOLDS,
                             "classifier": "model.classify.train_classifier (LinearSVC, "
-                                          f"C = {c}, max_iter = 1000, standardized features)",
+                                          f"C = {_c_text(c, c_grid)}, max_iter = 1000, "
+                                          "standardized features)",
                             "sparsity": CoreParams().sparsity,
                             "lbp": f"skimage local_binary_pattern P={LBP_POINTS}, "
                                    f"R={LBP_RADIUS}, method='uniform' ({LBP_BINS} codes)",
                             "brf_for_lbp": f"binary1, K = {LBP_BINS}, W = {PATCH_SIZE}"}}
         if lbp:
             t0 = time.perf_counter()
-            lbp_c, brf_c = _lbp_vs_brf(list(xtr), ytr, list(xte), yte, patches, seed, False, c)
+            lbp_c, brf_c = _lbp_vs_brf(list(xtr), ytr, list(xte), yte, patches, seed, False, c,
+                                       c_grid)
             doc["lbp"]["cifar10"] = {"lbp": round(lbp_c["accuracy_float"], 4),
                                      "brf": round(brf_c["accuracy_float"], 4),
+                                     "lbp_c": lbp_c["c"], "brf_c": brf_c["c"],
                                      "features": 4 * LBP_BINS,
                                      "protocol": "the train / test images of cifar10"}
             _log(verbose, f"cifar10 lbp {lbp_c['accuracy_float']:.4f} brf "
                           f"{brf_c['accuracy_float']:.4f} ({time.perf_counter() - t0:.1f} s)")
-            doc["lbp"]["kth_tips"] = _kth(kth, patches, seed, kth_folds, verbose, c)
+            doc["lbp"]["kth_tips"] = _kth(kth, patches, seed, kth_folds, verbose, c, c_grid)
             doc["samples"]["kth_tips"] = {"images": doc["lbp"]["kth_tips"].pop("images"),
                                           "folds": kth_folds}
     doc["seconds"] = round(time.perf_counter() - start, 1)
@@ -432,6 +480,13 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         if plot:
             plot_results(doc, out / "classify.png")
     return doc
+
+
+def _c_text(c, grid):
+    if c is None:
+        return (f"chosen from {', '.join(str(g) for g in grid)} by {CV_FOLDS}-fold CV on the "
+                f"training set")
+    return str(c)
 
 
 def plot_results(doc, path):
@@ -489,6 +544,16 @@ def _ks(text):
     return ks
 
 
+def _grid(text):
+    try:
+        grid = [float(c) for c in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected C values like 0.01,0.1,1")
+    if not grid or min(grid) <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: every C must be > 0")
+    return grid
+
+
 def add_arguments(p):
     """The options of `brfcore bench classify` on an argparse parser."""
     p.add_argument("--data", required=True,
@@ -503,8 +568,11 @@ def add_arguments(p):
     p.add_argument("--patches", type=int, default=DEFAULT_PATCHES,
                    help="random patches for learning the fields (the paper: 1000000)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--c", type=float, default=1.0,
-                   help="the SVM's C (train_classifier's c; features are standardized)")
+    p.add_argument("--c", type=float, default=None,
+                   help="a fixed C for the SVM (default: chosen from --c-grid by "
+                        f"{CV_FOLDS}-fold cross-validation on each training set)")
+    p.add_argument("--c-grid", type=_grid, default=list(C_GRID),
+                   help="the C values cross-validation chooses from, e.g. 0.01,0.1,1")
     p.add_argument("--no-lbp", action="store_true", help="skip the LBP comparison")
     p.add_argument("--json", action="store_true")
     return p
@@ -526,7 +594,8 @@ def run_from_args(args):
                test=getattr(args, "test", DEFAULT_TEST), seed=getattr(args, "seed", 0),
                out_dir=getattr(args, "out", "build/bench/classify"),
                patches=getattr(args, "patches", DEFAULT_PATCHES),
-               lbp=not getattr(args, "no_lbp", False), c=getattr(args, "c", 1.0),
+               lbp=not getattr(args, "no_lbp", False), c=getattr(args, "c", None),
+               c_grid=tuple(getattr(args, "c_grid", None) or C_GRID),
                verbose=True)
 
 
@@ -536,9 +605,14 @@ def format_table(doc):
     for variant in VARIANTS:
         lines.append(f"  {LABELS[variant]:<24}" + "".join(
             f"{100 * a:8.1f}" for a in doc["cifar10"][variant].values()))
+    lines.append("SVM C                     " + heads)
+    for variant in VARIANTS:
+        lines.append(f"  {LABELS[variant]:<24}" + "".join(
+            f"{doc['details']['cifar10'][variant][k]['c']:>8g}"
+            for k in doc["cifar10"][variant]))
     for name, row in doc["lbp"].items():
         lines.append(f"{name}: LBP {100 * row['lbp']:.1f} %, binary RF {100 * row['brf']:.1f} %"
-                     f" ({row['features']} features each)")
+                     f" ({row['features']} features each; C {row['lbp_c']} / {row['brf_c']})")
     lines.append(f"{doc['seconds']} s")
     return "\n".join(lines)
 

@@ -232,7 +232,16 @@ def test_pipeline_end_to_end(data_dir, tmp_path, capsys):
         assert row["lbp"] >= 0.8 and row["brf"] >= 0.8, (name, row)
     assert doc["samples"]["cifar10"]["train"] == 60 and doc["samples"]["kth_tips"]["images"] == 32
     assert doc["paper"]["fig5"]["axis_range"] == [0.45, 0.70]
-    assert doc["settings"]["c"] == 1.0 and doc["settings"]["ks"] == [8, 16]
+    assert doc["settings"]["c"] == "cv" and doc["settings"]["ks"] == [8, 16]
+    grid = doc["settings"]["c_grid"]
+    assert grid == list(bc.C_GRID)
+    for variant, rows in doc["details"]["cifar10"].items():     # C chosen per configuration
+        for k, row in rows.items():
+            cv = row["cv_accuracy"]
+            assert set(cv) == {str(c) for c in grid}, (variant, k, cv)
+            assert row["c"] in grid and cv[str(row["c"])] == max(cv.values()), (variant, k, row)
+    assert doc["lbp"]["cifar10"]["lbp_c"] in grid and doc["lbp"]["cifar10"]["brf_c"] in grid
+    assert len(doc["lbp"]["kth_tips"]["brf_c"]) == doc["samples"]["kth_tips"]["folds"]
     assert doc["seconds"] > 0
 
 
@@ -251,3 +260,24 @@ def test_run_is_deterministic_and_validates(data_dir):
 def _without_seconds(doc):
     return {v: {k: {n: x for n, x in r.items() if "seconds" not in n} for k, r in rows.items()}
             for v, rows in doc["details"]["cifar10"].items()}
+
+
+def test_choose_c_uses_the_training_set_only():
+    """C is the grid's best by cross-validation (the smaller on a tie), the
+    same whatever the test set; a fixed C is reported as given."""
+    from brfcore import CoreParams
+    rng = np.random.default_rng(0)
+    params = CoreParams(num_fields=4)
+    labels = np.repeat([0, 1], 30)
+    fvs = rng.integers(0, 50, (60, 16)) + 40 * labels[:, None] * (np.arange(16) < 2)
+    c, scores = bc.choose_c(fvs, labels, params, seed=0, grid=(0.001, 0.1, 10.0))
+    assert set(scores) == {0.001, 0.1, 10.0}
+    assert scores[c] == max(scores.values()) and c == min(k for k, v in scores.items()
+                                                          if v == scores[c])
+    test = rng.integers(0, 90, (20, 16))
+    a = bc._classify(fvs, labels, test, rng.integers(0, 2, 20), params, 0, None, (0.001, 0.1))
+    b = bc._classify(fvs, labels, test[::-1], rng.integers(0, 2, 20), params, 0, None,
+                     (0.001, 0.1))
+    assert a["c"] == b["c"] and a["cv_accuracy"] == b["cv_accuracy"]
+    fixed = bc._classify(fvs, labels, test, rng.integers(0, 2, 20), params, 0, 0.5)
+    assert fixed["c"] == 0.5 and "cv_accuracy" not in fixed
