@@ -4,6 +4,7 @@ import argparse
 import json
 import sys
 
+from . import cli_detect
 from .params import CoreParams
 
 SIMULATORS = ("amaranth", "icarus", "verilator")
@@ -289,9 +290,10 @@ def cmd_registers(args):
 def cmd_bench(args):
     from . import bench
     from . import bench_classify
+    from . import bench_detect
     doc = {"model": bench.bench_model, "exactness": bench.bench_exactness,
            "band": bench.bench_band, "classify": bench_classify.run_from_args,
-           "core": bench.bench_core}[args.what](args)
+           "core": bench.bench_core, "detect": bench_detect.run_from_args}[args.what](args)
     _emit(doc, args.json)
 
 
@@ -389,7 +391,7 @@ def parser():
     p.set_defaults(run=cmd_registers)
 
     p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
-    p.add_argument("what", choices=["model", "exactness", "band", "classify", "core"])
+    p.add_argument("what", choices=["model", "exactness", "band", "classify", "core", "detect"])
     p.add_argument("--simulator", choices=SIMULATORS, default="verilator",
                    help="core: the simulator of the emitted core")
     p.add_argument("--windows", type=int, default=20000, help="core: detection requests")
@@ -402,7 +404,8 @@ def parser():
                    help="classify: CIFAR-10 training images (50000 = all)")
     p.add_argument("--test", type=int, default=1000,
                    help="classify: CIFAR-10 test images (10000 = all)")
-    p.add_argument("--c", type=float, default=1.0, help="classify: the SVM's C")
+    p.add_argument("--c", type=float, default=None,
+                   help="classify: a fixed SVM C (default: chosen by cross-validation)")
     p.add_argument("--repeat", type=int, default=15)
     p.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
                    help="band: R values to compare")
@@ -411,6 +414,7 @@ def parser():
     p.add_argument("--window", type=int, default=64, help="band: detection window side")
     p.add_argument("--step", type=int, default=8, help="band: detection window step")
     p.add_argument("--json", action="store_true")
+    cli_detect.add_bench_arguments(p)
     p.set_defaults(run=cmd_bench)
 
     p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
@@ -427,6 +431,7 @@ def parser():
                    help="the simulator of the whole core's run")
     p.add_argument("--no-fpga", action="store_true", help="skip the Quartus tree")
     p.set_defaults(run=cmd_demo)
+    cli_detect.add_commands(sub)
     return top
 
 

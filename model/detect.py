@@ -1,74 +1,635 @@
-"""Sliding-window detection on the PFV volume: a face detector for the demo.
+"""Multi-scale sliding-window detection on the core (supplementary section 1).
 
-The detector is the core's own path: each window is one request (its FV over
-four quadrants) classified by the class matrix. Training data: scikit-image's
-LFW subset (100 faces, 100 non-faces, 25 x 25), resized to the window and
-augmented with shifted and mirrored copies; each training image is pooled as
-one whole-window request over its own PFV volume.
+A `Detector` is what the core needs to find one kind of object: a dictionary,
+a two-row class matrix (row 1 = the object) and the search plan. Detection
+runs only through the host driver (brfcore.driver: load_dictionary,
+load_classifier, process), so it gives the same boxes on every backend:
+
+    scale space   the frame resized by image_scale * s for each s in `scales`
+                  (the Appendix: 1.2, 1, 0.8, 0.6), each resized frame one
+                  frame of one process() call: "Images are downsampled for
+                  search in larger scales" (main text section 3);
+    windows       window x window requests every `step` pixels of each
+                  resized frame (the Appendix: 32 x 32, 8 pixels), so an
+                  object of window / (image_scale * s) pixels fills one;
+    score         the margin (L1 - L0) / (2 * score_scale) of the core's two
+                  likelihoods: the float SVM's decision value up to rounding;
+    suppression   a box is dropped when it overlaps a better one by more than
+                  `overlap` of the smaller box (non_maximum_suppression).
+
+The alternative plan, mode "windows", sends one frame (resized by
+image_scale only) with windows of side round(window / s) every round(step /
+s) pixels: one PFV volume for all scales, fewer pixels through the core. A
+window's quadrant counts grow with its area a, so its margin is taken as
+(m - b) * a0 / a + b (b: the bias part of the margin, a0 = window^2), the
+linear response of an area-normalized FV. The PFVs themselves are not scale
+invariant (a 4 x 4 patch sees a finer texture on a larger face), which is why
+"frames", the paper's plan, is the default; `brfcore bench detect --mode`
+measures both.
+
+Training (`train_detector`): scikit-image's LFW subset (100 faces, 100
+non-faces, 25 x 25). The faces are augmented with shifted, rotated, scaled and
+mirrored copies, as the paper did for its crossroads; the negatives are the
+LFW non-faces, random crops of the bundled face-free images
+(NEGATIVE_IMAGES), and, over `hard_rounds` rounds, hard negatives: the
+windows of those images that the detector of the previous round scores
+highest, taken from the FVs the core returns for them. Each training image
+is warped to the window plus a margin of 2 pixels and pooled as the one
+request of its inner window, so every PFV of it sees real pixels, as in a
+frame. The classifier is the project's linear SVM (model.classify).
+
+Scoring (`centre_hits`, `precision_recall`): the paper's conservative
+criterion. A detection is correct if its centre falls inside a true object;
+an object is found if its centre falls inside a detection.
 """
+
+import json
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .classify import train_classifier
-from .extract import extract_pfv
+from .classify import QuantizedClassifier, train_classifier
+from .dictionary import Dictionary
+from .extract import ActivationTable, extract_pfv
 from .pool import pool_features
 
-__all__ = ["sliding_windows", "train_face_detector", "non_maximum_suppression"]
+__all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "sliding_windows",
+           "scale_plan", "detect", "detect_many", "non_maximum_suppression",
+           "train_detector", "train_face_detector", "face_training_set", "default_detector",
+           "centre_hits", "precision_recall", "average_precision"]
+
+DETECTOR_FORMAT = "brfcore-detector"
+DETECTOR_VERSION = 1
+APPENDIX_SCALES = (1.2, 1.0, 0.8, 0.6)
+MODES = ("frames", "windows")
+MARGIN = 2                      # pixels of context around a training window
+
+# Bundled images with no face in them: the source of negatives (camera and
+# astronaut hold faces and are left out).
+NEGATIVE_IMAGES = ("coffee", "chelsea", "coins", "moon", "page", "text", "brick", "grass",
+                   "gravel", "rocket", "hubble_deep_field", "immunohistochemistry", "cell",
+                   "clock", "china", "flower")
 
 
 def sliding_windows(shape, window, step):
     """(N, 4) inclusive corners of window x window boxes every `step` pixels."""
     h, w = shape
-    return np.array([[r, c, r + window - 1, c + window - 1]
-                     for r in range(0, h - window + 1, step)
-                     for c in range(0, w - window + 1, step)], np.int64).reshape(-1, 4)
+    rows = np.arange(0, h - window + 1, step)
+    cols = np.arange(0, w - window + 1, step)
+    r, c = np.meshgrid(rows, cols, indexing="ij")
+    r, c = r.reshape(-1), c.reshape(-1)
+    return np.stack([r, c, r + window - 1, c + window - 1], 1).astype(np.int64).reshape(-1, 4)
 
 
-def _window_fvs(images, dictionary, params):
-    from .extract import ActivationTable
-    table = ActivationTable(dictionary, params)
-    side = images.shape[1]
-    rect = [[0, 0, side - 1, side - 1]]
-    return np.concatenate([pool_features(extract_pfv(im, dictionary, params, table=table),
-                                         rect, params) for im in images])
+# -- the detector ------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Detector:
+    """A dictionary, a two-row class matrix (row 1 = object) and the search plan.
+
+    Parameters
+    ----------
+    dictionary : Dictionary
+    classifier : QuantizedClassifier
+        Two rows; row 1 the object, row 0 the background.
+    score_scale : float
+        The factor between the SVM's weights and the integer class matrix:
+        margin = (L1 - L0) / (2 * score_scale).
+    window : int
+        Side of a window in a resized frame, in pixels (the training size).
+    scales : tuple of float
+        Resize factors of the scale space.
+    step : int
+        Pixels between windows in a resized frame.
+    threshold : float
+        Margin at and above which a window is a detection.
+    overlap : float
+        Non-maximum suppression: share of the smaller box above which the
+        weaker of two boxes is dropped.
+    coef_bits, bias_bits : int
+        The class matrix's widths (CoreParams) it was quantized for.
+    sparsity : float
+        The activation rule's m (CoreParams.sparsity) it was trained with.
+    """
+
+    dictionary: Dictionary
+    classifier: QuantizedClassifier
+    score_scale: float
+    window: int = 32
+    scales: tuple = APPENDIX_SCALES
+    step: int = 8
+    threshold: float = 0.0
+    overlap: float = 0.3
+    coef_bits: int = 10
+    bias_bits: int = 24
+    sparsity: float = 0.5
+    meta: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        if not isinstance(self.dictionary, Dictionary):
+            raise TypeError(f"dictionary must be a Dictionary, not "
+                            f"{type(self.dictionary).__name__}")
+        if not isinstance(self.classifier, QuantizedClassifier):
+            raise TypeError(f"classifier must be a QuantizedClassifier, not "
+                            f"{type(self.classifier).__name__}")
+        coefs = np.asarray(self.classifier.coefs)
+        if coefs.shape != (2, 4 * self.dictionary.num_fields):
+            raise ValueError(f"the class matrix must be (2, 4K) = (2, "
+                             f"{4 * self.dictionary.num_fields}), not {coefs.shape}")
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or \
+                not 2 <= self.window <= 4096:
+            raise ValueError(f"window = {self.window!r} is out of range: allowed 2..4096")
+        if isinstance(self.step, bool) or not isinstance(self.step, int) or self.step < 1:
+            raise ValueError(f"step = {self.step!r} is out of range: allowed an integer >= 1")
+        scales = tuple(float(s) for s in self.scales)
+        if not scales or min(scales) <= 0:
+            raise ValueError(f"scales = {self.scales!r}: allowed one or more factors > 0")
+        object.__setattr__(self, "scales", scales)
+        if not 0 <= self.overlap <= 1:
+            raise ValueError(f"overlap = {self.overlap} is out of range: allowed 0..1")
+        if not self.score_scale > 0:
+            raise ValueError(f"score_scale = {self.score_scale} is out of range: allowed > 0")
+
+    @property
+    def num_fields(self):
+        return self.dictionary.num_fields
+
+    def core_params(self, shapes=(), *, base=None):
+        """CoreParams that fit this detector and frames of `shapes` (rows,
+        cols): `base` (default CoreParams()) with K, W, J = 2 and the class
+        matrix widths of the detector, its frame and request limits raised
+        where the frames or windows need more."""
+        from ..params import CoreParams
+        base = CoreParams() if base is None else base
+        rows = max([base.max_height] + [s[0] for s in shapes])
+        cols = max([base.max_width] + [s[1] for s in shapes])
+        side = max([self.window] + [int(round(self.window / s)) for s in self.scales])
+        quadrant = max(base.max_quadrant, (side + 1) // 2)
+        return base.replace(num_fields=self.num_fields, patch_size=self.dictionary.patch_size,
+                            num_classes=max(2, min(base.num_classes, 256)),
+                            coef_bits=self.coef_bits, bias_bits=self.bias_bits,
+                            sparsity=self.sparsity, max_width=cols, max_height=rows,
+                            max_quadrant=quadrant, band_lines=None,
+                            fv_bits=None)
+
+    def open(self, backend="model", params=None, **options):
+        """A core (brfcore.driver.open_core) with this detector loaded."""
+        from ..driver import open_core
+        params = self.core_params() if params is None else params
+        core = open_core(backend, params, **options)
+        core.load_dictionary(self.dictionary)
+        core.load_classifier(self.classifier)
+        return core
+
+    # -- file format ---------------------------------------------------------------------
+    def to_json(self):
+        doc = {"format": DETECTOR_FORMAT, "version": DETECTOR_VERSION,
+               "window": self.window, "scales": list(self.scales), "step": self.step,
+               "threshold": self.threshold, "overlap": self.overlap,
+               "score_scale": self.score_scale, "coef_bits": self.coef_bits,
+               "bias_bits": self.bias_bits, "sparsity": self.sparsity,
+               "classifier": {"coefs": np.asarray(self.classifier.coefs).tolist(),
+                              "bias": np.asarray(self.classifier.bias).tolist(),
+                              "classes": np.asarray(self.classifier.classes).tolist()},
+               "dictionary": json.loads(self.dictionary.to_json()),
+               "meta": self.meta}
+        return json.dumps(doc, separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, text):
+        try:
+            doc = json.loads(text)
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"not a detector file: {e}") from None
+        if not isinstance(doc, dict) or doc.get("format") != DETECTOR_FORMAT:
+            raise ValueError(f"not a detector file: \"format\" must be \"{DETECTOR_FORMAT}\"")
+        if doc.get("version") != DETECTOR_VERSION:
+            raise ValueError(f"detector version {doc.get('version')!r} is not supported: "
+                             f"allowed {DETECTOR_VERSION}")
+        try:
+            c = doc["classifier"]
+            classifier = QuantizedClassifier(np.array(c["coefs"], np.int64),
+                                             np.array(c["bias"], np.int64),
+                                             np.array(c["classes"]))
+            dictionary = Dictionary.from_json(json.dumps(doc["dictionary"]))
+            return cls(dictionary, classifier, float(doc["score_scale"]),
+                       window=int(doc["window"]), scales=tuple(doc["scales"]),
+                       step=int(doc["step"]), threshold=float(doc["threshold"]),
+                       overlap=float(doc["overlap"]), coef_bits=int(doc["coef_bits"]),
+                       bias_bits=int(doc["bias_bits"]), sparsity=float(doc["sparsity"]),
+                       meta=doc.get("meta", {}))
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"corrupt detector file: {type(e).__name__}: {e}") from None
+
+    def save(self, path):
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(self.to_json() + "\n")
+
+    @classmethod
+    def load(cls, path):
+        with open(path, "rb") as f:
+            return cls.from_json(f.read())
 
 
-def train_face_detector(dictionary, params, *, window=32, seed=0):
-    """A two-class QuantizedClassifier (row 1 = face) for window x window boxes,
-    and its training accuracy (float, quantized)."""
-    from skimage.data import lfw_subset
+def default_detector():
+    """The bundled face detector (brfcore/data/face_detector.json), made by
+    `brfcore train-detector` with its defaults."""
+    from importlib import resources
+    text = resources.files("brfcore").joinpath("data/face_detector.json").read_text()
+    return Detector.from_json(text)
+
+
+# -- detection ---------------------------------------------------------------------------
+@dataclass
+class Detections:
+    """Boxes in the input image, best first: (N, 4) inclusive corners (r0,
+    c0, r1, c1), their margins and the scale factor that found each."""
+    boxes: np.ndarray
+    scores: np.ndarray
+    scales: np.ndarray
+
+    def __len__(self):
+        return len(self.scores)
+
+
+def _resize(image, shape):
     from skimage.transform import resize
-    faces = lfw_subset()                               # 100 faces then 100 non-faces
-    labels = np.r_[np.ones(100, int), np.zeros(100, int)]
-    pad = window + 4
-    big = np.stack([(resize(im, (pad, pad), anti_aliasing=True) * 255).astype(np.uint8)
-                    for im in faces])
-    images, tags = [], []
-    for dr, dc in ((2, 2), (0, 2), (4, 2), (2, 0), (2, 4)):
-        crop = big[:, dr:dr + window, dc:dc + window]
-        images += [crop, crop[:, :, ::-1]]
-        tags += [labels, labels]
-    images, tags = np.concatenate(images), np.concatenate(tags)
-    fvs = _window_fvs(images, dictionary, params)
-    training = train_classifier(fvs, tags, params, c=0.01, max_iter=20000, seed=seed)
-    return training.quantized, training.accuracy(fvs, tags)
+    if tuple(shape) == image.shape:
+        return image
+    out = resize(image, shape, anti_aliasing=shape[0] < image.shape[0], preserve_range=True)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
+@dataclass
+class _Plan:
+    frames: list                # the frames sent, one per scale ("frames") or one
+    requests: list              # (N, 4) per frame
+    boxes: list                 # (N, 4) float corners in input pixels per frame
+    scales: list                # (N,) the scale factor of each request per frame
+    areas: list                 # (N,) window area / window^2 per frame
+
+
+def scale_plan(shape, detector, *, image_scale=1.0, mode="frames"):
+    """The frames' shapes, requests and their boxes in the input image: a
+    _Plan whose `frames` holds the resized shapes (rows, cols)."""
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}: allowed {', '.join(MODES)}")
+    if not image_scale > 0:
+        raise ValueError(f"image_scale = {image_scale} is out of range: allowed > 0")
+    h, w = shape
+    plan = _Plan([], [], [], [], [])
+    w0 = detector.window
+
+    def add(frame_shape, factor, side, step, scale):
+        rects = sliding_windows(frame_shape, side, step)
+        plan.requests.append(rects)
+        plan.boxes.append(np.c_[rects[:, :2] / factor, (rects[:, 2:] + 1) / factor - 1])
+        plan.scales.append(np.full(len(rects), scale))
+        plan.areas.append(np.full(len(rects), (side / w0) ** 2))
+
+    if mode == "frames":
+        for s in detector.scales:
+            f = image_scale * s
+            fs = (max(1, int(round(h * f))), max(1, int(round(w * f))))
+            plan.frames.append(fs)
+            add(fs, np.array([fs[0] / h, fs[1] / w]), w0, detector.step, s)
+    else:
+        fs = (max(1, int(round(h * image_scale))), max(1, int(round(w * image_scale))))
+        plan.frames.append(fs)
+        factor = np.array([fs[0] / h, fs[1] / w])
+        rects, boxes, scales, areas = [], [], [], []
+        for s in detector.scales:
+            add(fs, factor, max(2, int(round(w0 / s))), max(1, int(round(detector.step / s))), s)
+            rects.append(plan.requests.pop())
+            boxes.append(plan.boxes.pop())
+            scales.append(plan.scales.pop())
+            areas.append(plan.areas.pop())
+        plan.requests, plan.boxes = [np.concatenate(rects)], [np.concatenate(boxes)]
+        plan.scales, plan.areas = [np.concatenate(scales)], [np.concatenate(areas)]
+    return plan
+
+
+def margins(detector, likelihoods, areas=None):
+    """The SVM margin of each request from the core's two likelihoods (N, 2);
+    with `areas` (window area / window^2), the area-normalized margin."""
+    lk = np.asarray(likelihoods, np.int64)
+    raw = (lk[:, 1] - lk[:, 0]) / (2.0 * detector.score_scale)
+    if areas is None:
+        return raw
+    bias = np.asarray(detector.classifier.bias, np.int64)
+    b = (bias[1] - bias[0]) / (2.0 * detector.score_scale)
+    return (raw - b) / np.asarray(areas, float) + b
+
+
+def _frames_of(image, plan):
+    return [_resize(image, fs) for fs in plan.frames]
+
+
+def detect(core, detector, image, *, image_scale=1.0, mode="frames", threshold=None,
+           nms=True, return_windows=False):
+    """Detections of `detector` in a 2-D uint8 image, computed by `core` (a
+    driver from brfcore.driver.open_core with the detector loaded).
+
+    Every window's likelihoods come from one core.process() call (one frame
+    per scale, or one frame in mode "windows"); the host turns them into
+    margins, keeps those >= threshold (default: the detector's) and
+    suppresses overlaps. With return_windows, also (margins, boxes, scales)
+    of every window."""
+    return detect_many(core, detector, [image], image_scale=image_scale, mode=mode,
+                       threshold=threshold, nms=nms, return_windows=return_windows)[0]
+
+
+def detect_many(core, detector, images, *, image_scale=1.0, mode="frames", threshold=None,
+                nms=True, return_windows=False, want_fv=False):
+    """detect() of each image; one process() call per image."""
+    threshold = detector.threshold if threshold is None else threshold
+    out = []
+    for image in images:
+        image = np.asarray(image)
+        if image.ndim != 2 or image.dtype != np.uint8:
+            raise ValueError(f"an image must be 2-D uint8 (grey), not {image.shape} "
+                             f"{image.dtype}")
+        plan = scale_plan(image.shape, detector, image_scale=image_scale, mode=mode)
+        frames = _frames_of(image, plan)
+        results = core.process(frames, plan.requests, want_fv=want_fv)
+        score = np.concatenate([
+            margins(detector, r.likelihoods, None if mode == "frames" else a)
+            for r, a in zip(results, plan.areas)]) if results else np.zeros(0)
+        errors = np.concatenate([r.errors for r in results])
+        score[errors != 0] = -np.inf
+        boxes = np.concatenate(plan.boxes)
+        scales = np.concatenate(plan.scales)
+        hits = np.flatnonzero(score >= threshold)
+        order = hits[np.argsort(-score[hits], kind="stable")]
+        if nms and len(order):
+            order = order[non_maximum_suppression(boxes[order], score[order],
+                                                  detector.overlap)]
+        found = Detections(np.round(boxes[order]).astype(np.int64), score[order], scales[order])
+        if return_windows:
+            fvs = np.concatenate([r.fvs for r in results]) if want_fv else None
+            out.append((found, (score, boxes, scales, fvs)))
+        else:
+            out.append(found)
+    return out
 
 
 def non_maximum_suppression(rects, scores, overlap=0.3):
     """Indices of the boxes kept, best first: a box is dropped when it overlaps
     a better one by more than `overlap` of the smaller area."""
-    rects, scores = np.asarray(rects), np.asarray(scores)
-    order, keep = list(np.argsort(-scores, kind="stable")), []
-    while order:
-        best = order.pop(0)
-        keep.append(best)
-        r0, c0, r1, c1 = rects[best]
-        rest = []
-        for n in order:
-            a0, b0, a1, b1 = rects[n]
-            inter = max(0, min(r1, a1) - max(r0, a0) + 1) * max(0, min(c1, b1) - max(c0, b0) + 1)
-            small = min((r1 - r0 + 1) * (c1 - c0 + 1), (a1 - a0 + 1) * (b1 - b0 + 1))
-            if inter <= overlap * small:
-                rest.append(n)
-        order = rest
+    rects, scores = np.asarray(rects, float).reshape(-1, 4), np.asarray(scores, float)
+    order = np.argsort(-scores, kind="stable")
+    r0, c0, r1, c1 = rects.T
+    area = (r1 - r0 + 1) * (c1 - c0 + 1)
+    alive = np.ones(len(order), bool)
+    keep = []
+    for i, best in enumerate(order):
+        if not alive[i]:
+            continue
+        keep.append(int(best))
+        rest = order[i + 1:]
+        inter = np.maximum(0, np.minimum(r1[best], r1[rest]) - np.maximum(r0[best], r0[rest])
+                           + 1) * \
+            np.maximum(0, np.minimum(c1[best], c1[rest]) - np.maximum(c0[best], c0[rest]) + 1)
+        alive[i + 1:] &= inter <= overlap * np.minimum(area[best], area[rest])
     return keep
+
+
+# -- the conservative criterion -----------------------------------------------------------
+def _centres(boxes):
+    boxes = np.asarray(boxes, float).reshape(-1, 4)
+    return (boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2
+
+
+def _inside(rows, cols, boxes):
+    """(len(rows), len(boxes)) bool: point n inside box m (inclusive corners)."""
+    boxes = np.asarray(boxes, float).reshape(-1, 4)
+    return ((rows[:, None] >= boxes[None, :, 0]) & (rows[:, None] <= boxes[None, :, 2]) &
+            (cols[:, None] >= boxes[None, :, 1]) & (cols[:, None] <= boxes[None, :, 3]))
+
+
+def centre_hits(detections, truths):
+    """(correct, found): correct[n] if detection n's centre lies inside a true
+    box; found[m] if true box m's centre lies inside a detection. Boxes are
+    (r0, c0, r1, c1) inclusive."""
+    dr, dc = _centres(detections)
+    tr, tc = _centres(truths)
+    return _inside(dr, dc, truths).any(axis=1), _inside(tr, tc, detections).any(axis=1)
+
+
+def precision_recall(per_image):
+    """The precision-recall curve over images, by the conservative criterion.
+
+    `per_image`: [(detection boxes (N, 4), scores (N,), true boxes (M, 4))].
+    A detection at threshold t is one with score >= t. Returns a dict:
+    thresholds (descending, one per distinct score), precision, recall (at
+    each), and average_precision = sum over thresholds of (R_i - R_{i-1}) P_i.
+    """
+    scores, correct, best = [], [], []
+    total = 0
+    for boxes, s, truths in per_image:
+        s = np.asarray(s, float).reshape(-1)
+        truths = np.asarray(truths, float).reshape(-1, 4)
+        boxes = np.asarray(boxes, float).reshape(-1, 4)
+        dr, dc = _centres(boxes)
+        correct.append(_inside(dr, dc, truths).any(axis=1))
+        scores.append(s)
+        tr, tc = _centres(truths)
+        inside = _inside(tr, tc, boxes)                       # (M, N)
+        best.append(np.where(inside, s[None, :], -np.inf).max(axis=1, initial=-np.inf))
+        total += len(truths)
+    scores = np.concatenate(scores) if scores else np.zeros(0)
+    correct = np.concatenate(correct) if correct else np.zeros(0, bool)
+    best = np.concatenate(best) if best else np.zeros(0)
+    thresholds = np.unique(scores)[::-1]
+    order = np.argsort(-scores, kind="stable")
+    # detections with score >= t: a prefix of the descending order
+    counts = np.searchsorted(-scores[order], -thresholds, side="right")
+    hits = np.concatenate([[0], np.cumsum(correct[order])])[counts]
+    precision = hits / np.maximum(counts, 1)
+    found = np.sort(best)[::-1]
+    recall = np.searchsorted(-found, -thresholds, side="right") / max(total, 1)
+    return {"thresholds": thresholds, "precision": precision, "recall": recall,
+            "average_precision": average_precision(precision, recall), "objects": total,
+            "detections": int(len(scores))}
+
+
+def average_precision(precision, recall):
+    """sum_i (R_i - R_{i-1}) P_i over operating points by falling threshold."""
+    precision, recall = np.asarray(precision, float), np.asarray(recall, float)
+    if not len(recall):
+        return 0.0
+    return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
+
+
+# -- training ------------------------------------------------------------------------------
+def _warp(image, out_side, *, zoom=1.0, angle=0.0, shift=(0.0, 0.0), mirror=False):
+    """`image` (float, 0..1) scaled to fill out_side - 2*MARGIN pixels, then
+    zoomed, rotated (degrees) and shifted (output pixels) about its centre,
+    on an out_side x out_side uint8 canvas (edges reflected)."""
+    from skimage.transform import AffineTransform, warp
+    h, w = image.shape
+    inner = out_side - 2 * MARGIN
+    k = zoom * inner / w
+    centre_in = np.array([(w - 1) / 2, (h - 1) / 2])
+    centre_out = np.array([(out_side - 1) / 2 + shift[1], (out_side - 1) / 2 + shift[0]])
+    t = np.deg2rad(angle)
+    rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]]) * k
+    if mirror:
+        rot = rot @ np.diag([-1.0, 1.0])
+    matrix = np.eye(3)
+    matrix[:2, :2] = rot
+    matrix[:2, 2] = centre_out - rot @ centre_in
+    out = warp(image, AffineTransform(matrix=matrix).inverse, output_shape=(out_side, out_side),
+               mode="reflect", order=1)
+    return np.clip(np.round(out * 255), 0, 255).astype(np.uint8)
+
+
+def _crop(image, top, left, side, out_side):
+    """A side x side square of a uint8 image (plus its share of the margin)
+    resized to out_side x out_side."""
+    from skimage.transform import resize
+    inner = out_side - 2 * MARGIN
+    pad = side * MARGIN / inner
+    r0, c0 = int(np.floor(top - pad)), int(np.floor(left - pad))
+    r1, c1 = int(np.ceil(top + side + pad)), int(np.ceil(left + side + pad))
+    r0, c0 = max(0, r0), max(0, c0)
+    patch = image[r0:r1, c0:c1].astype(float) / 255
+    out = resize(patch, (out_side, out_side), anti_aliasing=True)
+    return np.clip(np.round(out * 255), 0, 255).astype(np.uint8)
+
+
+def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGES, seed=0):
+    """(images (N, window + 4, window + 4) uint8, labels (N,)): augmented LFW
+    faces (label 1) and LFW non-faces plus random crops of NEGATIVE_IMAGES
+    (label 0; crops of the bundled images named in `negatives`). Each face
+    gives `copies` copies: random zoom 0.9..1.1,
+    rotation -12..12 degrees, shift -2..2 pixels, mirrored or not."""
+    from skimage.data import lfw_subset
+    from .images import bundled_image
+    rng = np.random.default_rng(seed)
+    lfw = lfw_subset()
+    faces, others = lfw[:100], lfw[100:]
+    side = window + 2 * MARGIN
+    images, labels = [], []
+    for face in faces:
+        images.append(_warp(face, side))
+        images.append(_warp(face, side, mirror=True))
+        for _ in range(copies - 2):
+            images.append(_warp(face, side, zoom=rng.uniform(0.9, 1.1),
+                                angle=rng.uniform(-12, 12), shift=rng.uniform(-2, 2, 2),
+                                mirror=bool(rng.integers(2))))
+    labels += [1] * len(images)
+    for other in others:
+        for mirror in (False, True):
+            for _ in range(2):
+                images.append(_warp(other, side, zoom=rng.uniform(0.9, 1.1),
+                                    angle=rng.uniform(-12, 12), mirror=mirror))
+    pictures = [bundled_image(n) for n in negatives]
+    for n in range(crops):
+        pic = pictures[n % len(pictures)]
+        big = min(pic.shape) - 1
+        s = int(rng.integers(window // 2, max(window // 2 + 1, min(4 * window, big))))
+        top, left = rng.integers(0, pic.shape[0] - s + 1), rng.integers(0, pic.shape[1] - s + 1)
+        images.append(_crop(pic, top, left, s, side))
+    labels += [0] * (len(images) - len(labels))
+    return np.stack(images), np.array(labels, np.int64)
+
+
+def _fvs(images, dictionary, params):
+    """FVs of the inner window of each training image (its one request)."""
+    table = ActivationTable(dictionary, params) if params.patch_bits <= 16 else None
+    side = images.shape[1]
+    rect = [[MARGIN, MARGIN, side - MARGIN - 1, side - MARGIN - 1]]
+    return np.concatenate([pool_features(extract_pfv(im, dictionary, params, table=table),
+                                         rect, params) for im in images])
+
+
+def _score_scale(classifier, training):
+    """The factor between the float margin and (L1 - L0) / 2."""
+    w = training.svm.coef_[0] / training.std
+    return float(np.abs(np.asarray(classifier.coefs[1])).max() / np.abs(w).max())
+
+
+def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, step=8,
+                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, hard_rounds=2,
+                   hard_per_image=60, c=0.01, threshold=0.0, overlap=0.3, seed=0,
+                   verbose=None):
+    """A face Detector trained on the LFW subset (see the module docstring),
+    and a report dict: sample counts, training accuracy, per-round hard
+    negatives. `params` gives K, W, the sparsity and the class matrix widths."""
+    import time
+    from .images import bundled_image
+    start = time.perf_counter()
+    dictionary.check(params)
+    params = params.replace(num_classes=max(2, params.num_classes),
+                            max_quadrant=max(params.max_quadrant, (window + 1) // 2),
+                            band_lines=None, fv_bits=None)
+    images, labels = face_training_set(window, copies=copies, crops=crops,
+                                       negatives=negatives, seed=seed)
+    fvs = _fvs(images, dictionary, params)
+    report = {"positives": int(labels.sum()), "negatives": int((labels == 0).sum()),
+              "hard_negatives": []}
+    log = verbose or (lambda msg: None)
+    log(f"training set: {report['positives']} faces, {report['negatives']} non-faces "
+        f"({time.perf_counter() - start:.1f} s)")
+    pictures = [bundled_image(n) for n in negatives]
+    detector = None
+    for round_ in range(hard_rounds + 1):
+        training = train_classifier_quiet(fvs, labels, params, c, seed)
+        detector = Detector(dictionary, training.quantized, _score_scale(training.quantized,
+                                                                         training),
+                            window=window, scales=tuple(scales), step=step,
+                            threshold=threshold, overlap=overlap, coef_bits=params.coef_bits,
+                            bias_bits=params.bias_bits, sparsity=params.sparsity)
+        acc = training.accuracy(fvs, labels)
+        log(f"round {round_}: training accuracy {acc['accuracy_quantized']:.4f} "
+            f"({time.perf_counter() - start:.1f} s)")
+        if round_ == hard_rounds:
+            break
+        hard = _hard_negatives(detector, pictures, params, hard_per_image)
+        report["hard_negatives"].append(int(len(hard)))
+        log(f"round {round_}: {len(hard)} hard negatives")
+        if not len(hard):
+            break
+        fvs = np.concatenate([fvs, hard])
+        labels = np.concatenate([labels, np.zeros(len(hard), np.int64)])
+    report.update(acc)
+    report["seconds"] = round(time.perf_counter() - start, 1)
+    meta = {"trained_on": "skimage.data.lfw_subset (augmented) + negatives of "
+                          + ", ".join(negatives),
+            "c": c, "copies": copies, "crops": crops, "hard_rounds": hard_rounds,
+            "hard_per_image": hard_per_image, "seed": seed, **report}
+    return replace(detector, meta=meta), report
+
+
+def train_classifier_quiet(fvs, labels, params, c, seed):
+    from sklearn.exceptions import ConvergenceWarning
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return train_classifier(fvs, labels, params, c=c, max_iter=1000, seed=seed)
+
+
+def _hard_negatives(detector, pictures, params, per_image):
+    """FVs of the highest-scoring windows (margin > -1) of face-free images,
+    at every scale, from the core (model backend)."""
+    out = []
+    for pic in pictures:
+        shapes = [(int(round(pic.shape[0] * s)), int(round(pic.shape[1] * s)))
+                  for s in detector.scales]
+        core = detector.open("model", detector.core_params(shapes, base=params))
+        _, (score, _, _, fvs) = detect_many(core, detector, [pic], return_windows=True,
+                                            nms=False, threshold=np.inf, want_fv=True)[0]
+        top = np.argsort(-score, kind="stable")[:per_image]
+        top = top[score[top] > -1.0]
+        out.append(fvs[top])
+    return np.concatenate(out) if out else np.zeros((0, params.feature_len), np.int64)
+
+
+def train_face_detector(dictionary, params, *, window=32, seed=0):
+    """A two-class QuantizedClassifier (row 1 = face) for window x window boxes,
+    and its training accuracy (float, quantized): train_detector's, smaller
+    (no hard negatives), for the demo."""
+    detector, report = train_detector(dictionary, params, window=window, seed=seed, copies=10,
+                                      crops=1000, hard_rounds=0)
+    keys = ("accuracy_float", "accuracy_quantized", "label_disagreement")
+    return detector.classifier, {k: report[k] for k in keys}

@@ -1,0 +1,123 @@
+"""The detection commands of `brfcore`: detect, train-detector (and the
+options of `bench detect`)."""
+
+import json
+
+__all__ = ["add_commands", "add_bench_arguments", "cmd_detect", "cmd_train_detector",
+           "draw_detections"]
+
+
+def _detector(path):
+    from .model.detect import Detector, default_detector
+    return Detector.load(path) if path else default_detector()
+
+
+def cmd_detect(args):
+    import numpy as np
+    from .cli import load_image
+    from .model.detect import detect, scale_plan
+    detector = _detector(args.detector)
+    image = load_image(args.image)
+    shapes = scale_plan(image.shape, detector, image_scale=args.image_scale,
+                        mode=args.mode).frames
+    core = detector.open(args.backend, detector.core_params(shapes))
+    found = detect(core, detector, image, image_scale=args.image_scale, mode=args.mode,
+                   threshold=args.threshold)
+    boxes = [{"r0": int(b[0]), "c0": int(b[1]), "r1": int(b[2]), "c1": int(b[3]),
+              "score": round(float(s), 4), "scale": float(k)}
+             for b, s, k in zip(found.boxes, found.scores, found.scales)]
+    if args.out:
+        draw_detections(args.out, image, found)
+    if args.json:
+        print(json.dumps({"image": args.image, "shape": list(image.shape),
+                          "backend": args.backend, "detections": boxes,
+                          **({"out": args.out} if args.out else {})}))
+    else:
+        print(f"{len(boxes)} detections in {args.image} ({image.shape[1]}x{image.shape[0]}), "
+              f"r0 c0 r1 c1 score:")
+        for b in boxes:
+            print(f"  {b['r0']} {b['c0']} {b['r1']} {b['c1']} {b['score']:.3f}")
+        if args.out:
+            print(f"wrote {args.out}")
+    return 0 if np.all(np.isfinite(found.scores)) else 1
+
+
+def draw_detections(path, image, found, truths=()):
+    """An annotated PNG: the detections in green with their margins, the
+    true boxes (if any) in red."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+    h, w = image.shape
+    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.imshow(image, cmap="gray", vmin=0, vmax=255)
+    for r0, c0, r1, c1 in truths:
+        ax.add_patch(Rectangle((c0 - 0.5, r0 - 0.5), c1 - c0 + 1, r1 - r0 + 1, fill=False,
+                               color="red", lw=1.5))
+    for (r0, c0, r1, c1), s in zip(found.boxes, found.scores):
+        ax.add_patch(Rectangle((c0 - 0.5, r0 - 0.5), c1 - c0 + 1, r1 - r0 + 1, fill=False,
+                               color="lime", lw=1.5))
+        ax.text(c0, r0 - 2, f"{s:.2f}", color="lime", fontsize=7)
+    ax.axis("off")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def cmd_train_detector(args):
+    from .cli import _dictionary
+    from .model.detect import train_detector
+    from .params import CoreParams
+    params = CoreParams(num_fields=args.fields, num_classes=2)
+    dictionary = _dictionary(args.dictionary, params)
+    detector, report = train_detector(
+        dictionary, params, copies=args.copies, crops=args.crops,
+        hard_rounds=args.hard_rounds, c=args.c, threshold=args.threshold, seed=args.seed,
+        verbose=lambda msg: print(msg, flush=True))
+    detector.save(args.output)
+    print(f"wrote {args.output}: {report['positives']} faces, {report['negatives']} + "
+          f"{sum(report['hard_negatives'])} hard non-faces, training accuracy "
+          f"{report['accuracy_quantized']:.4f} (quantized), {report['seconds']} s")
+    return 0
+
+
+def add_commands(sub):
+    """Add `detect` and `train-detector` to the `brfcore` subparsers."""
+    from .driver import BACKENDS
+    p = sub.add_parser("detect", help="multi-scale face (object) detection on an image")
+    p.add_argument("image", help="an image file or a bundled image name (astronaut, ...)")
+    p.add_argument("--detector", help="a detector file from train-detector "
+                                      "(default: the bundled face detector)")
+    p.add_argument("--backend", choices=BACKENDS, default="model",
+                   help="the core: the golden model or a simulator")
+    p.add_argument("--image-scale", type=float, default=1.0,
+                   help="resize the image by this first: the detector finds objects of "
+                        "window / (image-scale * s) pixels for its scales s")
+    p.add_argument("--mode", choices=["frames", "windows"], default="frames",
+                   help="one resized frame per scale (the paper's), or scaled windows on "
+                        "one frame")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="margin of a detection (default: the detector's)")
+    p.add_argument("--out", help="write the annotated image (PNG) here")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_detect)
+
+    p = sub.add_parser("train-detector",
+                       help="train a face detector on the LFW subset (augmented) to a file")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one)")
+    p.add_argument("--fields", type=int, default=100, help="K of the dictionary")
+    p.add_argument("--copies", type=int, default=40, help="augmented copies of each face")
+    p.add_argument("--crops", type=int, default=4000, help="random face-free crops")
+    p.add_argument("--hard-rounds", type=int, default=2, help="hard-negative mining rounds")
+    p.add_argument("--c", type=float, default=0.01, help="the SVM's C")
+    p.add_argument("--threshold", type=float, default=0.0, help="the detection margin")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=cmd_train_detector)
+
+
+def add_bench_arguments(p):
+    """The options `bench detect` adds to the `bench` parser."""
+    from .bench_detect import add_arguments
+    return add_arguments(p)
