@@ -67,14 +67,19 @@ def draw_detections(path, image, found, truths=()):
 
 def cmd_train_detector(args):
     from .cli import _dictionary
+    from .model import learn_dictionary
     from .model.detect import train_detector
     from .params import CoreParams
     params = CoreParams(num_fields=args.fields, num_classes=2)
-    dictionary = _dictionary(args.dictionary, params)
+    if args.dictionary or args.fields == 100:
+        dictionary = _dictionary(args.dictionary, params)
+    else:                           # K fields learned as `brfcore learn` does, seeded
+        print(f"learning a dictionary of K = {args.fields} fields", flush=True)
+        dictionary = learn_dictionary(params, seed=args.seed)
     detector, report = train_detector(
-        dictionary, params, copies=args.copies, crops=args.crops,
-        hard_rounds=args.hard_rounds, c=args.c, threshold=args.threshold, seed=args.seed,
-        verbose=lambda msg: print(msg, flush=True))
+        dictionary, params, copies=args.copies, crops=args.crops, noise=args.noise,
+        hard_rounds=args.hard_rounds, hard_per_image=args.hard_per_image, c=args.c,
+        threshold=args.threshold, seed=args.seed, verbose=lambda msg: print(msg, flush=True))
     detector.save(args.output)
     print(f"wrote {args.output}: {report['positives']} faces, {report['negatives']} + "
           f"{sum(report['hard_negatives'])} hard non-faces, training accuracy "
@@ -106,11 +111,16 @@ def add_commands(sub):
     p = sub.add_parser("train-detector",
                        help="train a face detector on the LFW subset (augmented) to a file")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one)")
-    p.add_argument("--fields", type=int, default=100, help="K of the dictionary")
+    p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one for "
+                                        "K = 100, else one learned with --seed)")
+    p.add_argument("--fields", type=int, default=200, help="K of the dictionary")
     p.add_argument("--copies", type=int, default=40, help="augmented copies of each face")
     p.add_argument("--crops", type=int, default=4000, help="random face-free crops")
-    p.add_argument("--hard-rounds", type=int, default=2, help="hard-negative mining rounds")
+    p.add_argument("--noise", type=float, default=0.0,
+                   help="Gaussian noise (grey levels, up to) on the augmented faces")
+    p.add_argument("--hard-rounds", type=int, default=3, help="hard-negative mining rounds")
+    p.add_argument("--hard-per-image", type=int, default=150,
+                   help="hard negatives per face-free image and round, at most")
     p.add_argument("--c", type=float, default=0.01, help="the SVM's C")
     p.add_argument("--threshold", type=float, default=0.0, help="the detection margin")
     p.add_argument("--seed", type=int, default=0)

@@ -231,8 +231,11 @@ class Detector:
 
 
 def default_detector():
-    """The bundled face detector (brfcore/data/face_detector.json), made by
-    `brfcore train-detector` with its defaults."""
+    """The bundled face detector (brfcore/data/face_detector.json): K = 200
+    (a dictionary learned by model.learn with its defaults, seed 0), made by
+    `brfcore train-detector` with its defaults (train_detector's: 40 copies
+    of each face, 4,000 random crops, 3 rounds of up to 150 hard negatives
+    per image, C = 0.01)."""
     from importlib import resources
     text = resources.files("brfcore").joinpath("data/face_detector.json").read_text()
     return Detector.from_json(text)
@@ -461,10 +464,12 @@ def average_precision(precision, recall):
 
 
 # -- training ------------------------------------------------------------------------------
-def _warp(image, out_side, *, zoom=1.0, angle=0.0, shift=(0.0, 0.0), mirror=False):
+def _warp(image, out_side, *, zoom=1.0, angle=0.0, shift=(0.0, 0.0), mirror=False, noise=0.0,
+          rng=None):
     """`image` (float, 0..1) scaled to fill out_side - 2*MARGIN pixels, then
     zoomed, rotated (degrees) and shifted (output pixels) about its centre,
-    on an out_side x out_side uint8 canvas (edges reflected)."""
+    on an out_side x out_side uint8 canvas (edges reflected), plus Gaussian
+    noise of `noise` grey levels."""
     from skimage.transform import AffineTransform, warp
     h, w = image.shape
     inner = out_side - 2 * MARGIN
@@ -479,8 +484,10 @@ def _warp(image, out_side, *, zoom=1.0, angle=0.0, shift=(0.0, 0.0), mirror=Fals
     matrix[:2, :2] = rot
     matrix[:2, 2] = centre_out - rot @ centre_in
     out = warp(image, AffineTransform(matrix=matrix).inverse, output_shape=(out_side, out_side),
-               mode="reflect", order=1)
-    return np.clip(np.round(out * 255), 0, 255).astype(np.uint8)
+               mode="reflect", order=1) * 255
+    if noise > 0:
+        out = out + rng.normal(0, noise, out.shape)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
 
 
 def _crop(image, top, left, side, out_side):
@@ -497,12 +504,15 @@ def _crop(image, top, left, side, out_side):
     return np.clip(np.round(out * 255), 0, 255).astype(np.uint8)
 
 
-def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGES, seed=0):
+def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=0.0,
+                      seed=0):
     """(images (N, window + 4, window + 4) uint8, labels (N,)): augmented LFW
     faces (label 1) and LFW non-faces plus random crops of NEGATIVE_IMAGES
     (label 0; crops of the bundled images named in `negatives`). Each face
-    gives `copies` copies: random zoom 0.9..1.1,
-    rotation -12..12 degrees, shift -2..2 pixels, mirrored or not."""
+    gives `copies` copies: the face and its mirror image, then random zoom
+    0.9..1.1, rotation -12..12 degrees, shift -2..2 pixels, mirrored or not,
+    and Gaussian noise of 0..`noise` grey levels (default none: noise 4 did
+    not help on the benchmark); the LFW non-faces likewise."""
     from skimage.data import lfw_subset
     from .images import bundled_image
     rng = np.random.default_rng(seed)
@@ -516,13 +526,16 @@ def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGE
         for _ in range(copies - 2):
             images.append(_warp(face, side, zoom=rng.uniform(0.9, 1.1),
                                 angle=rng.uniform(-12, 12), shift=rng.uniform(-2, 2, 2),
-                                mirror=bool(rng.integers(2))))
+                                mirror=bool(rng.integers(2)),
+                                noise=rng.uniform(0, noise) if noise else 0.0, rng=rng))
     labels += [1] * len(images)
     for other in others:
         for mirror in (False, True):
             for _ in range(2):
                 images.append(_warp(other, side, zoom=rng.uniform(0.9, 1.1),
-                                    angle=rng.uniform(-12, 12), mirror=mirror))
+                                    angle=rng.uniform(-12, 12), mirror=mirror,
+                                    noise=rng.uniform(0, noise) if noise else 0.0,
+                                    rng=rng))
     pictures = [bundled_image(n) for n in negatives]
     for n in range(crops):
         pic = pictures[n % len(pictures)]
@@ -550,9 +563,9 @@ def _score_scale(classifier, training):
 
 
 def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, step=8,
-                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, hard_rounds=2,
-                   hard_per_image=60, c=0.01, threshold=0.0, overlap=0.3, seed=0,
-                   verbose=None):
+                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=0.0,
+                   hard_rounds=3, hard_per_image=150, c=0.01, threshold=0.0, overlap=0.3,
+                   seed=0, verbose=None):
     """A face Detector trained on the LFW subset (see the module docstring),
     and a report dict: sample counts, training accuracy, per-round hard
     negatives. `params` gives K, W, the sparsity and the class matrix widths."""
@@ -564,7 +577,7 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
                             max_quadrant=max(params.max_quadrant, (window + 1) // 2),
                             band_lines=None, fv_bits=None)
     images, labels = face_training_set(window, copies=copies, crops=crops,
-                                       negatives=negatives, seed=seed)
+                                       negatives=negatives, noise=noise, seed=seed)
     fvs = _fvs(images, dictionary, params)
     report = {"positives": int(labels.sum()), "negatives": int((labels == 0).sum()),
               "hard_negatives": []}
@@ -596,7 +609,8 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     report["seconds"] = round(time.perf_counter() - start, 1)
     meta = {"trained_on": "skimage.data.lfw_subset (augmented) + negatives of "
                           + ", ".join(negatives),
-            "c": c, "copies": copies, "crops": crops, "hard_rounds": hard_rounds,
+            "c": c, "copies": copies, "crops": crops, "noise": noise,
+            "hard_rounds": hard_rounds,
             "hard_per_image": hard_per_image, "seed": seed, **report}
     return replace(detector, meta=meta), report
 
