@@ -94,7 +94,7 @@ DEFAULT_TRAIN = 1000
 DEFAULT_TEST = 1000
 DEFAULT_PATCHES = 100_000
 DEFAULT_FOLDS = 4
-C_GRID = (0.01, 0.1, 1.0)                 # the SVM's C is chosen from these ...
+C_GRID = (0.001, 0.01, 0.1, 1.0)          # the SVM's C is chosen from these ...
 CV_FOLDS = 3                              # ... by 3-fold CV on the training set
 
 
@@ -320,8 +320,10 @@ def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=None
     from .model import train_classifier
     train_fv, train_labels = np.asarray(train_fv), np.asarray(train_labels)
     cv = None
+    start = time.perf_counter()
     if c is None:
         c, cv = choose_c(train_fv, train_labels, params, seed, grid)
+    cv_seconds = time.perf_counter() - start
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         training = train_classifier(train_fv, train_labels, params, c=c, seed=seed)
@@ -331,6 +333,7 @@ def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=None
     result["c"] = c
     if cv is not None:
         result["cv_accuracy"] = {str(k): round(v, 4) for k, v in cv.items()}
+        result["cv_seconds"] = round(cv_seconds, 2)
     return result
 
 
@@ -363,7 +366,7 @@ def _fig5(train, test, ks, patches, seed, verbose, c, grid):
             details[variant][str(k)] = {
                 "train_accuracy": round(acc["train_accuracy"], 4),
                 "converged": acc["converged"], "c": acc["c"],
-                **({"cv_accuracy": acc["cv_accuracy"]} if "cv_accuracy" in acc else {}),
+                **{key: acc[key] for key in ("cv_accuracy", "cv_seconds") if key in acc},
                 "learn_seconds": round(learned - start, 2),
                 "seconds": round(time.perf_counter() - start, 2), **extra}
             _log(verbose, f"cifar10 {variant:8s} K={k:4d}: {acc['accuracy_float']:.4f} "
