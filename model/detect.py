@@ -361,7 +361,7 @@ def detect_many(core, detector, images, *, image_scale=1.0, mode="frames", thres
         score[errors != 0] = -np.inf
         boxes = np.concatenate(plan.boxes)
         scales = np.concatenate(plan.scales)
-        hits = np.flatnonzero(score >= threshold)
+        hits = np.flatnonzero((score >= threshold) & (errors == 0))
         order = hits[np.argsort(-score[hits], kind="stable")]
         if nms and len(order):
             order = order[non_maximum_suppression(boxes[order], score[order],
@@ -587,7 +587,7 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     pictures = [bundled_image(n) for n in negatives]
     detector = None
     for round_ in range(hard_rounds + 1):
-        training = train_classifier_quiet(fvs, labels, params, c, seed)
+        training = _train_quiet(fvs, labels, params, c, seed)
         detector = Detector(dictionary, training.quantized, _score_scale(training.quantized,
                                                                          training),
                             window=window, scales=tuple(scales), step=step,
@@ -615,7 +615,7 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     return replace(detector, meta=meta), report
 
 
-def train_classifier_quiet(fvs, labels, params, c, seed):
+def _train_quiet(fvs, labels, params, c, seed):
     from sklearn.exceptions import ConvergenceWarning
     import warnings
     with warnings.catch_warnings():
