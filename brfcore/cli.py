@@ -152,7 +152,7 @@ def cmd_sim_pool(args):
     from .model import extract_pfv
     from .model.pool import check_requests
     from .sim.cases import compare, run_case
-    params = CoreParams() if args.band_lines is None else CoreParams(band_lines=args.band_lines)
+    params = CoreParams(band_lines=args.band_lines, sum_lanes=args.sum_lanes)
     frame = crop(load_image(args.image), args.size)
     volume = extract_pfv(frame, _dictionary(args.dictionary, params), params)
     rects = pool_requests(frame.shape, args.requests, args.window, args.step, args.seed)
@@ -219,10 +219,10 @@ def _sim_band_pool(args, params, frame, volume, rects):
     deterministic = not (args.idle or args.backpressure or args.mem_wait or args.mem_spread)
     if deterministic and len(rects) and rects[0][0] == 0 and out:
         model = band_schedule(rects, params, frame.shape, latency=args.mem_latency,
-                              start=out[0] - request_cycles(rects[0], params))
+                              start=out[0] - request_cycles(rects[0], params, frame.shape))
         extra["model_cycles"] = int(model[-1] - model[0])
         extra["model_matches"] = [int(c) for c in model] == out
-    extra["summer_cycles"] = int(sum(request_cycles(r, params) for r in rects))
+    extra["summer_cycles"] = int(sum(request_cycles(r, params, frame.shape) for r in rects))
     return case, result, extra
 
 
@@ -354,6 +354,8 @@ def parser():
                    help="pool: PFVs through external memory and an R-line band (the paper's), "
                         "or a whole frame in internal memory")
     p.add_argument("--band-lines", type=int, default=None, help="pool: R (default 64)")
+    p.add_argument("--sum-lanes", type=int, default=CoreParams.sum_lanes,
+                   help="pool: pixels summed per cycle (default 16; the paper 2)")
     p.add_argument("--unsorted", action="store_true",
                    help="pool: keep the requests in their random order (default: by top row)")
     p.add_argument("--mem-latency", type=int, default=20, help="pool: memory read latency")

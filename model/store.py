@@ -30,11 +30,13 @@ def group_results(frames, groups, params):
     return results
 
 
-def request_cycles(rect, params):
-    """Cycles of one request in the summer (hdl.summation.summer_cycles of its quadrants)."""
+def request_cycles(rect, params, frame_shape=None):
+    """Cycles of one request in the summer (hdl.summation.summer_cycles of its
+    quadrants), checked against `frame_shape` (default the largest frame)."""
     from ..hdl.summation import summer_cycles
     from .pool import quadrants
-    if check_requests([rect], (params.max_height, params.max_width), params)[0]:
+    shape = (params.max_height, params.max_width) if frame_shape is None else frame_shape
+    if check_requests([rect], shape, params)[0]:
         return summer_cycles(None, params.sum_lanes)
     return summer_cycles([(rb - ra, cb - ca) for ra, rb, ca, cb in quadrants([rect])[0]],
                          params.sum_lanes)
@@ -134,6 +136,6 @@ def band_schedule(rects, params, frame_shape, *, latency, start, lines_ready=Non
                     lo = top                        # slide once the reads are done
                     fill(max(reads_end, visible) + 1)
                 accept = max(free, fetch.filled_at[bottom])
-        cycles = request_cycles(rect, p)
+        cycles = request_cycles(rect, p, frame_shape)
         results.append(accept + cycles)
     return results

@@ -59,3 +59,14 @@ def test_resources_of_a_small_pipeline(tmp_path):
     assert full["total"]["luts"] > 0 and full["total"]["ffs"] > 0
     assert full["blocks"]["take_patch"]["m10k"] + full["blocks"]["take_patch"]["luts"] > 0
     assert folded["pixels_per_clock"] == 0.5
+
+
+def test_sim_pool_band_on_a_small_frame(capsys):
+    """The band store at the paper's K on a frame smaller than the largest:
+    out-of-frame requests are errors, and the cycle model holds exactly."""
+    assert main(["sim", "pool", "--simulator", "amaranth", "--size", "40x24", "--requests",
+                 "4", "--windows", "3", "--window", "16", "--step", "8", "--sum-lanes", "4",
+                 "--json"]) == 0
+    doc = _json(capsys)
+    assert doc["mismatches"] == 0 and doc["errors_seen"] == doc["errors_expected"] > 0
+    assert doc["model_matches"] is True and doc["avalon_violations"] == 0
