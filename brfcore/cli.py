@@ -4,6 +4,7 @@ import argparse
 import json
 import sys
 
+from . import cli_track
 from .params import CoreParams
 
 SIMULATORS = ("amaranth", "icarus", "verilator")
@@ -289,9 +290,10 @@ def cmd_registers(args):
 def cmd_bench(args):
     from . import bench
     from . import bench_classify
+    from . import cli_track
     doc = {"model": bench.bench_model, "exactness": bench.bench_exactness,
            "band": bench.bench_band, "classify": bench_classify.run_from_args,
-           "core": bench.bench_core}[args.what](args)
+           "core": bench.bench_core, "tracking": cli_track.bench_from_args}[args.what](args)
     _emit(doc, args.json)
 
 
@@ -389,7 +391,7 @@ def parser():
     p.set_defaults(run=cmd_registers)
 
     p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
-    p.add_argument("what", choices=["model", "exactness", "band", "classify", "core"])
+    p.add_argument("what", choices=["model", "exactness", "band", "classify", "core", "tracking"])
     p.add_argument("--simulator", choices=SIMULATORS, default="verilator",
                    help="core: the simulator of the emitted core")
     p.add_argument("--windows", type=int, default=20000, help="core: detection requests")
@@ -411,7 +413,10 @@ def parser():
     p.add_argument("--window", type=int, default=64, help="band: detection window side")
     p.add_argument("--step", type=int, default=8, help="band: detection window step")
     p.add_argument("--json", action="store_true")
+    cli_track.add_bench_arguments(p)
     p.set_defaults(run=cmd_bench)
+
+    cli_track.add_commands(sub)
 
     p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
     p.add_argument("what", choices=["extract", "pool", "classify", "core"])

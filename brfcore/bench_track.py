@@ -1,0 +1,199 @@
+"""Tracking benchmark on sequences in the MILTrack layout (supplementary §3.2, Tables 2-3).
+
+For each sequence folder S/ of DIR (../shared/data/README.md):
+`imgs/imgNNNNN.png`, `S_frames.txt` (first,last), `S_gt.txt` (x,y,w,h per
+frame first..last, `0,0,0,0` where not annotated), `S_MIL_TR00n.txt` (the
+published MILTrack runs). Every tracker starts from the ground-truth box of
+frame `first` and runs through frame `last`.
+
+Trackers: "brfcore" (brfcore.track on the driver, backend "model" by
+default), OpenCV's "mil", "kcf", "csrt" and "mosse" (opencv-contrib-python-
+headless, the `bench` extra: reported under "missing" if it is not
+installed), and "miltrack_published" (the stored runs, each scored, the
+scores averaged over the runs; no fps: they were not run here).
+
+Scores, over the annotated frames only (rows not 0,0,0,0), the first frame
+included (every tracker gets it right):
+
+    cle          centre location error: mean distance between box centres (pixels)
+    precision20  share of the frames with a centre error <= 20 pixels
+    coverage     share of the frames where the box overlaps the truth with an
+                 F-measure 2|A n B| / (|A| + |B|) >= 0.33: the paper's coverage
+                 (§3.2, "0.33 F measure threshold"); 1.0 = never lost
+    success50    share of the frames with PASCAL overlap |A n B| / |A u B| >= 0.5
+    fps          frames / seconds spent in the tracker's own calls (images
+                 decoded beforehand); brfcore's includes the golden model of
+                 the core in Python (numpy), not the FPGA's rate
+
+"mean" is the plain mean of each score over the sequences.
+"""
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["TRACKERS", "PEERS", "find_sequences", "load_sequence", "score", "run_benchmark",
+           "opencv_tracker"]
+
+PEERS = ("mil", "kcf", "csrt", "mosse")
+TRACKERS = ("brfcore",) + PEERS + ("miltrack_published",)
+METRICS = ("cle", "precision20", "coverage", "success50", "fps")
+MISSING_OPENCV = ("opencv-contrib-python-headless is not installed (the MIL, KCF, CSRT and "
+                  "MOSSE trackers): pip install 'brfcore[bench]'")
+
+
+def find_sequences(data):
+    """The sequence folders of `data` (those holding S_gt.txt and imgs/), sorted."""
+    data = Path(data)
+    if not data.is_dir():
+        raise OSError(f"{data} is not a folder of tracking sequences")
+    found = sorted(d for d in data.iterdir()
+                   if (d / f"{d.name}_gt.txt").is_file() and (d / "imgs").is_dir())
+    if not found:
+        raise OSError(f"no sequence in {data}: expected S/S_gt.txt and S/imgs/ (MILTrack layout)")
+    return found
+
+
+def _boxes(path):
+    return np.loadtxt(path, delimiter=",", ndmin=2).astype(np.float64)
+
+
+def load_sequence(folder, max_frames=None):
+    """{"name", "frames" [uint8], "gt" (F, 4), "published" [(F, 4)]} of one folder."""
+    from .model.images import to_grey
+    from skimage.io import imread
+    folder = Path(folder)
+    name = folder.name
+    first, last = (int(v) for v in (folder / f"{name}_frames.txt").read_text().split(","))
+    gt = _boxes(folder / f"{name}_gt.txt")
+    if len(gt) != last - first + 1:
+        raise ValueError(f"{name}: {len(gt)} ground-truth rows for frames {first}..{last}")
+    count = len(gt) if max_frames is None else min(len(gt), max_frames)
+    frames = [to_grey(imread(folder / "imgs" / f"img{k:05d}.png"))
+              for k in range(first, first + count)]
+    published = [_boxes(p)[:count] for p in sorted(folder.glob(f"{name}_MIL_TR*.txt"))]
+    return {"name": name, "frames": frames, "gt": gt[:count], "published": published}
+
+
+def _centres(boxes):
+    return boxes[:, :2] + boxes[:, 2:] / 2
+
+
+def score(boxes, gt):
+    """{"cle", "precision20", "coverage", "success50"} of boxes (F, 4) against gt (F, 4)."""
+    boxes, gt = np.asarray(boxes, float)[:len(gt)], np.asarray(gt, float)
+    if len(boxes) != len(gt):
+        raise ValueError(f"{len(boxes)} boxes for {len(gt)} ground-truth rows")
+    annotated = ~(gt == 0).all(axis=1)
+    b, g = boxes[annotated], gt[annotated]
+    err = np.hypot(*(_centres(b) - _centres(g)).T)
+    lo, hi = np.maximum(b[:, :2], g[:, :2]), np.minimum(b[:, :2] + b[:, 2:], g[:, :2] + g[:, 2:])
+    inter = np.clip(hi - lo, 0, None).prod(axis=1)
+    areas = b[:, 2:].prod(axis=1) + g[:, 2:].prod(axis=1)
+    return {"cle": round(float(err.mean()), 3),
+            "precision20": round(float((err <= 20).mean()), 4),
+            "coverage": round(float((2 * inter / areas >= 0.33).mean()), 4),
+            "success50": round(float((inter / (areas - inter) >= 0.5).mean()), 4),
+            "frames_scored": int(annotated.sum())}
+
+
+def opencv_tracker(name):
+    """A new OpenCV tracker by short name; ImportError without opencv-contrib."""
+    import cv2
+    make = {"mil": lambda: cv2.TrackerMIL_create(), "kcf": lambda: cv2.TrackerKCF_create(),
+            "csrt": lambda: cv2.TrackerCSRT_create(),
+            "mosse": lambda: cv2.legacy.TrackerMOSSE_create()}
+    return make[name]()
+
+
+def _run_opencv(name, frames, box):
+    """Boxes (F, 4) and seconds; a failed update keeps the last box."""
+    tracker = opencv_tracker(name)
+    colour = [np.repeat(f[:, :, None], 3, axis=2) for f in frames]
+    box = tuple(int(round(v)) for v in box)
+    out, seconds = [np.array(box, float)], 0.0
+    start = time.perf_counter()
+    tracker.init(colour[0], box)
+    seconds += time.perf_counter() - start
+    for frame in colour[1:]:
+        start = time.perf_counter()
+        ok, got = tracker.update(frame)
+        seconds += time.perf_counter() - start
+        out.append(np.array(got, float) if ok else out[-1])
+    return np.array(out), seconds
+
+
+def _run_brfcore(frames, box, backend):
+    from threadpoolctl import threadpool_limits
+    from .track import Tracker
+    with threadpool_limits(1):
+        start = time.perf_counter()
+        tracker = Tracker([box], backend=backend)
+        out = [tracker.start(frames[0])[0]]
+        out += [tracker.update(f)[0] for f in frames[1:]]
+        seconds = time.perf_counter() - start
+    return np.array(out), seconds
+
+
+def _mean(rows):
+    keys = [k for k in METRICS if all(r.get(k) is not None for r in rows)]
+    return {k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys} | \
+           {k: None for k in METRICS if k not in keys}
+
+
+def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
+                  backend="model", log=sys.stderr):
+    """The benchmark's JSON document (see the module docstring)."""
+    begin = time.perf_counter()
+    unknown = [t for t in trackers if t not in TRACKERS]
+    if unknown:
+        raise ValueError(f"unknown trackers {unknown}: allowed {', '.join(TRACKERS)}")
+    folders = find_sequences(data)
+    if sequences:
+        names = {f.name for f in folders}
+        missing = [s for s in sequences if s not in names]
+        if missing:
+            raise ValueError(f"no sequence {missing} in {data}: found {sorted(names)}")
+        folders = [f for f in folders if f.name in sequences]
+    doc = {"sequences": {}, "mean": {}, "missing": {}}
+    if any(t in PEERS for t in trackers):
+        try:
+            import cv2  # noqa: F401
+            cv2.legacy.TrackerMOSSE_create
+        except (ImportError, AttributeError):
+            for t in trackers:
+                if t in PEERS:
+                    doc["missing"][t] = MISSING_OPENCV
+            print(f"bench tracking: {MISSING_OPENCV}", file=log)
+    for folder in folders:
+        seq = load_sequence(folder, max_frames)
+        frames, gt, name = seq["frames"], seq["gt"], seq["name"]
+        results = {}
+        for t in trackers:
+            if t in doc["missing"]:
+                continue
+            if t == "miltrack_published":
+                if not seq["published"]:
+                    doc["missing"].setdefault(t, f"no {name}_MIL_TR*.txt")
+                    continue
+                runs = [score(p, gt) for p in seq["published"]]
+                results[t] = _mean(runs) | {"fps": None, "runs": len(runs)}
+                continue
+            if t == "brfcore":
+                boxes, seconds = _run_brfcore(frames, gt[0], backend)
+            else:
+                boxes, seconds = _run_opencv(t, frames, gt[0])
+            results[t] = score(boxes, gt) | {"fps": round(len(frames) / seconds, 2)}
+            print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}, "
+                  f"cle {results[t]['cle']}, {results[t]['fps']} fps", file=log, flush=True)
+        doc["sequences"][name] = results
+    for t in trackers:
+        rows = [r[t] for r in doc["sequences"].values() if t in r]
+        if rows:
+            doc["mean"][t] = _mean(rows)
+    doc["max_frames"] = max_frames
+    doc["backend"] = backend
+    doc["runtime_s"] = round(time.perf_counter() - begin, 1)
+    return doc

@@ -1,0 +1,253 @@
+"""The tracker (brfcore.track) on the driver: real textures moving over a real
+background, twenty targets served by one core call per frame, the GMM/AIC
+step, the rejection rules, the `track` command, and the simulated core
+giving the model's boxes."""
+
+import numpy as np
+import pytest
+
+from brfcore import CoreParams
+from brfcore.track import (Tracker, TrackerConfig, cluster_detections, fit_svm,
+                           hyperplane_projection, resample_region, track_sequence)
+
+
+def _texture(name, size, at=(0, 0)):
+    import skimage.data
+    from skimage.transform import resize
+    from brfcore.model.images import to_grey
+    image = to_grey(getattr(skimage.data, name)())
+    crop = image[at[0]:at[0] + 2 * size[0], at[1]:at[1] + 2 * size[1]]
+    return np.clip(np.round(resize(crop, size, anti_aliasing=True, preserve_range=True)),
+                   0, 255).astype(np.uint8)
+
+
+def synthetic_clip(frames, shape, targets, seed=0):
+    """Frames of a real background (skimage's grass, slowly panning) with real
+    textured targets pasted on it along smooth random paths; the true boxes
+    (frames, T, 4). `targets`: [(texture name, (h, w), (row, col) start)]."""
+    rng = np.random.default_rng(seed)
+    background = _texture("grass", (shape[0] + frames, shape[1] + frames))
+    patches = [_texture(name, size, at=(100, 100)) for name, size, _ in targets]
+    velocity = rng.uniform(-1.5, 1.5, (len(targets), 2))
+    clip, truth = [], []
+    for f in range(frames):
+        frame = background[f // 2:f // 2 + shape[0], f // 2:f // 2 + shape[1]].copy()
+        boxes = []
+        for (name, (h, w), (r, c)), patch, v in zip(targets, patches, velocity):
+            wobble = 3 * np.sin(f / 4 + r) * np.array([1, -1])
+            r1, c1 = np.round(np.array([r, c]) + f * v + wobble).astype(int)
+            frame[r1:r1 + h, c1:c1 + w] = patch
+            boxes.append([c1, r1, w, h])
+        clip.append(frame)
+        truth.append(boxes)
+    return clip, np.array(truth, float)
+
+
+def _centre_error(boxes, truth):
+    c = boxes[..., :2] + boxes[..., 2:] / 2
+    t = truth[..., :2] + truth[..., 2:] / 2
+    return np.hypot(*(c - t).T).T
+
+
+@pytest.fixture(scope="module")
+def one_target():
+    return synthetic_clip(14, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
+
+
+def test_tracks_a_real_texture_over_a_real_background(one_target):
+    clip, truth = one_target
+    boxes, lost = track_sequence(clip, truth[0])
+    err = _centre_error(boxes, truth)[:, 0]
+    assert err.max() < 6 and err.mean() < 3, err.round(1)
+    assert not lost.any()
+    # a tracker that stays put is far off: the test can fail
+    assert _centre_error(np.repeat(boxes[:1], len(boxes), 0), truth)[:, 0].max() > 10
+
+
+def test_twenty_targets_share_one_core_call_per_frame():
+    """22 targets of different textures and sizes moving independently: every
+    frame is one core.process call over one mosaic frame holding all their
+    regions, and each target is followed."""
+    names = ["astronaut", "camera", "coffee", "chelsea", "coins", "moon", "page", "text",
+             "brick", "gravel", "rocket", "clock", "cell", "hubble_deep_field", "camera",
+             "astronaut", "coffee", "chelsea", "coins", "page", "text", "rocket"]
+    targets = [(name, (52 + 4 * (n % 3), 52 + 4 * (n % 2)), (15 + 75 * (n // 6), 15 + 80 * (n % 6)))
+               for n, name in enumerate(names)]
+    clip, truth = synthetic_clip(4, (310, 490), targets, seed=2)
+    calls = []
+    tracker = Tracker(truth[0])
+    process = tracker.core.process
+
+    def counting(frames, requests, want_fv=None):
+        calls.append((len(frames), frames[0].shape, len(requests[0])))
+        return process(frames, requests, want_fv)
+    tracker.core.process = counting
+    boxes = [tracker.start(clip[0])] + [tracker.update(f) for f in clip[1:]]
+    assert len(calls) == len(clip) and all(n == 1 for n, _, _ in calls)
+    assert all(shape[0] <= 512 and shape[1] <= 640 for _, shape, _ in calls)
+    err = _centre_error(np.array(boxes), truth)
+    assert len(tracker.targets) == 22
+    assert np.median(err) < 3 and (err[-1] < 8).mean() >= 0.9, err[-1].round(1)
+
+
+def test_aic_picks_the_clusters_and_the_nearest_is_kept():
+    rng = np.random.default_rng(0)
+    near = rng.normal([0, 0], 1.0, (60, 2))
+    far = rng.normal([9, -8], 1.0, (40, 2))
+    keep, n = cluster_detections(np.round(np.r_[near, far]), (0.5, 0.5))
+    assert n == 2
+    assert keep[:60].mean() > 0.95 and keep[60:].mean() < 0.05
+    keep, n = cluster_detections(np.round(near), (0, 0))
+    assert n == 1 and keep.all()
+    keep, n = cluster_detections(np.round(np.r_[near, far]), (9, -8))     # nearest wins
+    assert keep[60:].mean() > 0.95 and keep[:60].mean() < 0.05
+    assert cluster_detections(np.zeros((0, 2)), (0, 0))[0].size == 0
+
+
+def test_online_svm_and_the_projection_rule():
+    rng = np.random.default_rng(1)
+    x = np.r_[rng.normal(1, 1, (25, 10)), rng.normal(-1, 1, (300, 10))]
+    y = np.r_[np.ones(25), -np.ones(300)]
+    w, b = fit_svm(x, y, iterations=100, regularization=1e-2)
+    assert ((x @ w + b > 0) == (y > 0)).mean() > 0.95
+    w2, b2 = fit_svm(x, y, w, b, iterations=10, regularization=1e-2)
+    assert hyperplane_projection(w2, w) > 0.99              # a warm start barely moves
+    assert hyperplane_projection(-w, w) == pytest.approx(-1)
+    flipped, _ = fit_svm(x, -y, w, b, iterations=10, regularization=1e-2)
+    assert hyperplane_projection(flipped, w) < 0.9          # would be rejected
+    with pytest.raises(ValueError, match="both classes"):
+        fit_svm(x, np.ones(len(x)), iterations=5, regularization=1e-2)
+
+
+def test_training_is_rejected_when_the_hyperplane_turns(one_target):
+    """A target replaced by another texture: the new hyperplane's projection
+    on the old falls below min_projection and the training is refused; with
+    a threshold of a cosine of -1 nothing is ever refused."""
+    clip, truth = one_target
+    other = _texture("camera", (40, 36), at=(60, 200))
+    swapped = [f.copy() for f in clip[:7]]
+    for f, box in zip(swapped[4:], truth[4:7, 0]):
+        x, y, w, h = box.astype(int)
+        f[y:y + h, x:x + w] = other
+    strict = Tracker(truth[0])
+    strict.start(swapped[0])
+    for f in swapped[1:]:
+        strict.update(f)
+    assert strict.targets[0].rejected >= 1
+    lax = Tracker(truth[0], config=TrackerConfig(min_projection=1e-9))
+    lax.start(swapped[0])
+    for f in swapped[1:]:
+        lax.update(f)
+    assert lax.targets[0].rejected <= strict.targets[0].rejected
+
+
+def test_lost_below_the_score_and_resumes_on_two_detections(one_target):
+    """The target covered: no window reaches a projection of 0.1, the target
+    is lost and its box stays; uncovered again it resumes once two target
+    pixels are found."""
+    clip, truth = one_target
+    frames = [f.copy() for f in clip[:10]]
+    for f, box in zip(frames[4:7], truth[4:7, 0]):
+        x, y, w, h = box.astype(int)
+        f[max(0, y - 10):y + h + 10, max(0, x - 10):x + w + 10] = 128
+    tracker = Tracker(truth[0])
+    tracker.start(frames[0])
+    states = []
+    for f in frames[1:]:
+        before = tracker.boxes.copy()
+        after = tracker.update(f)
+        t = tracker.targets[0]
+        states.append((t.lost, t.detections))
+        if t.lost:
+            assert np.array_equal(before, after)             # the box stays while lost
+            assert t.detections < 2
+    assert [s[0] for s in states[3:6]] == [True, True, True]
+    assert not states[-1][0] and states[-1][1] >= 2
+    with pytest.raises(ValueError, match="min_detections"):
+        TrackerConfig(min_detections=0)
+
+
+def test_resampling_maps_the_target_to_the_window():
+    """The region's grid puts the box on the anchor window, 16 x 16."""
+    frame = np.zeros((100, 120), np.uint8)
+    frame[30:70, 40:60] = 200                                    # a 20 wide, 40 high box
+    tile = resample_region(frame, (50, 50), (16 / 40, 16 / 20), (20, 20), (40, 40))
+    inner = tile[12:28, 12:28]
+    assert inner[2:-2, 2:-2].min() > 150 and tile[:8].max() < 60 and tile[:, :8].max() < 60
+
+
+def test_refusals():
+    with pytest.raises(ValueError, match="no box"):
+        Tracker(np.zeros((0, 4)))
+    with pytest.raises(ValueError, match="class row each"):
+        Tracker([[0, 0, 10, 10]] * 3, params=CoreParams(num_classes=2))
+    with pytest.raises(ValueError, match="window = 15 must be even"):
+        TrackerConfig(window=15)
+    with pytest.raises(ValueError, match="background_shifts"):
+        TrackerConfig(background_shifts=(1, 5))
+    tracker = Tracker([[0, 0, 10, 10]])
+    with pytest.raises(RuntimeError, match="start"):
+        tracker.update(np.zeros((40, 40), np.uint8))
+
+
+def test_regions_that_do_not_fit_one_frame_are_refused():
+    params = CoreParams(max_width=64, max_height=64, num_classes=4)
+    tracker = Tracker([[10, 10, 16, 16]] * 3, params=params)
+    with pytest.raises(ValueError, match=r"max_width|up to 64 x 64"):
+        tracker.start(np.zeros((120, 160), np.uint8))
+
+
+def test_track_command_writes_boxes_and_frames(tmp_path, one_target, capsys):
+    from skimage.io import imsave
+    from brfcore.cli import main
+    clip, truth = one_target
+    src = tmp_path / "clip"
+    src.mkdir()
+    for n, f in enumerate(clip[:5]):
+        imsave(src / f"f{n:03d}.png", f, check_contrast=False)
+    x, y, w, h = truth[0, 0]
+    out = tmp_path / "boxes.txt"
+    args = ["track", str(src), "--box", f"{x},{y},{w},{h}", "-o", str(out),
+            "--frames-out", str(tmp_path / "ann")]
+    assert main(args) == 0
+    boxes = np.loadtxt(out, delimiter=",")
+    assert boxes.shape == (5, 4)
+    assert _centre_error(boxes, truth[:5, 0]).max() < 6
+    assert len(list((tmp_path / "ann").glob("*.png"))) == 5
+    err = capsys.readouterr().err
+    assert "5/5 frames" in err
+    # two targets, CSV rows
+    csv = tmp_path / "boxes.csv"
+    assert main(["track", str(src), "--box", f"{x},{y},{w},{h}", "--box", "5,5,30,30",
+                 "-o", str(csv), "--quiet"]) == 0
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "frame,target,x,y,w,h,lost" and len(lines) == 1 + 2 * 5
+    assert main(["track", str(tmp_path / "nothing"), "--box", "1,1,4,4"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["track", str(src), "--box", "1,1,0,4"])
+
+
+SIM = CoreParams(max_width=32, max_height=32, num_fields=8, num_classes=2, max_quadrant=8,
+                 mem_burst=4, mem_pending=2, request_depth=64)
+SIM_CONFIG = TrackerConfig(search=2, target_shift=1, background_shifts=(3, 5), iterations=10)
+
+
+def test_simulated_core_gives_the_model_boxes(one_target):
+    """The same short clip on the golden model and on the core in Amaranth's
+    simulator (a small core: K = 8, 32 x 32 frames; a reduced search so that
+    the simulation is short): identical boxes, scores and state."""
+    from conftest import learned_dictionary
+    clip, truth = one_target
+    dictionary = learned_dictionary(SIM)
+    box = np.array([[truth[0, 0, 0], truth[0, 0, 1], 16.0, 16.0]])
+    runs = {}
+    for backend in ("model", "amaranth"):
+        tracker = Tracker(box, backend=backend, params=SIM, dictionary=dictionary,
+                          config=SIM_CONFIG)
+        boxes = [tracker.start(clip[0]), tracker.update(clip[1])]
+        runs[backend] = (np.array(boxes), tracker.targets[0].w.copy(), tracker.mosaic_shape,
+                         tracker.requests_per_frame)
+    (bm, wm, sm, nm), (ba, wa, sa, na) = runs["model"], runs["amaranth"]
+    assert np.array_equal(bm, ba) and np.array_equal(wm, wa)
+    assert sm == sa and sm[0] <= 32 and sm[1] <= 32 and nm == na > 40
