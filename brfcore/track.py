@@ -22,17 +22,35 @@ The paper's tracker, per target:
             frame (its box stays, no training), and it resumes on the first
             frame with at least 2 again.
 
-Pixel quantities (2, the shift vector, 30) are pixels of the video frame, as
-the paper's MILTrack sequences (320 x 240) measured them.
+Units. The Appendix gives its shifts and the search radius in pixels without
+saying of which image. units="window" (the default) reads them as pixels of
+the 16 x 16 resized target (the grid the samples live on: a crop shifted by 2
+is 2/16 of the target off, the background 3/16 .. 45/16 of it, the search
++-30/16 of it: the same for every target size); units="frame" reads them as
+pixels of the video frame (for a 50-pixel target on the 16-pixel grid they
+shrink by 3, and a 3-pixel background shift is 1 grid pixel from the target).
+Measured on the first 150 frames of the five MILTrack sequences, "window"
+gave the better mean precision, and is the one parameter set used for all.
+
+Online training. Each training's samples are the current frame's and the first
+frame's (keep_first, the default: the first frame's samples are the only
+labels known to be right; without them the hyperplane followed occlusions,
+e.g. on faceocc); the 10 iterations start from the current hyperplane.
+Regularization (not in the paper): 0.01 on standardized FVs.
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
 background shifts) is resampled by sx = 16 / w, sy = 16 / h (anti-aliased), so
-that the target is a 16 x 16 window; a crop shifted by (dx, dy) frame pixels is
-the window shifted by (round(dx * sx), round(dy * sy)) grid pixels (the grid
-offsets are unique: the target crops of a large target fall on fewer distinct
-windows, kept with their multiplicity; the background crops are deduplicated
-and those on a target crop dropped). The targets' regions are packed side by
+that the target is a 16 x 16 window; a crop shifted by (dx, dy) pixels is
+the window shifted by (dx * ux, dy * uy) grid pixels (u = 1 in window units,
+the scale in frame units). The background offsets are rounded to whole grid
+pixels and deduplicated, those on the target crops dropped, those whose window
+centre leaves the frame dropped; the 25 target crops sit at the detection's
+fractional position, each the bilinear blend of its four nearest windows (the
+four, weighted by their shares, are the SVM's positive samples). The grid of
+the shift vector with 0 has 57 x 57 - 1 = 3,248 offsets; the Appendix counts
+3,025 (= 55 x 55), which its vector as printed does not give.
+The targets' regions are packed side by
 side into one mosaic frame: the core's frame. Every window is a 16 x 16
 request at least `margin` (2) pixels inside its region, so that no patch of
 it reaches a neighbour's region: each target's FVs are those its region alone
@@ -43,7 +61,9 @@ crops are placed at the position the detection finds. So the call asks, per
 target, for the FVs of every window within 30 + 2 pixels of the last position
 (the search windows and every possible target crop) and of the background grid
 around the last position; after the detection the target crops are the
-windows at the new position +-2, the background the grid windows not on them.
+windows around the new position +-2, the background the grid windows not on
+them (a blend partner beyond that reach, after a detection at the very edge
+of the search, is left out).
 The background grid is thus centred on the last position rather than the new
 one (a few pixels apart); that is the one freedom taken.
 
@@ -85,6 +105,9 @@ class TrackerConfig:
     max_components    largest Gaussian mixture tried by the AIC (not in the paper)
     regularization    L2 weight of the SVM on standardized FVs (not in the paper)
     margin            grid pixels between a window and its region's edge (patches)
+    units             "window": shifts and search in pixels of the 16 x 16 grid;
+                      "frame": in pixels of the video frame
+    keep_first        train on the first frame's samples too, every time
     """
     window: int = 16
     target_shift: int = 2
@@ -96,10 +119,15 @@ class TrackerConfig:
     min_score: float = 0.1
     min_detections: int = 2
     max_components: int = 4
-    regularization: float = 0.1
+    regularization: float = 0.01
     margin: int = 2
+    units: str = "window"
+    keep_first: bool = True
 
     def __post_init__(self):
+        if self.units not in ("frame", "window"):
+            raise ValueError(f"units = {self.units!r}: allowed 'frame' (pixels of the video) "
+                             f"or 'window' (pixels of the {self.window} x {self.window} grid)")
         for name in ("window", "search", "first_iterations", "iterations", "min_detections",
                      "max_components"):
             value = getattr(self, name)
@@ -237,6 +265,7 @@ class TargetState:
     components: int = 0                  # mixture components the AIC chose, last frame
     rejected: int = 0                    # trainings rejected so far
     trained: int = 0                     # trainings accepted so far
+    memory: tuple = None                 # the first frame's samples (standardized), weights
 
     @property
     def centre(self):
@@ -301,11 +330,15 @@ class Tracker:
         self.classifier_scales = None
 
     # geometry ---------------------------------------------------------------------------------
+    def _units(self, target):
+        """Grid pixels per pixel of the config's shifts and search radius."""
+        return target.scale if self.config.units == "frame" else (1.0, 1.0)
+
     def _grid_offsets(self, target):
         """Offsets (dr, dc) of the target crops (25, with multiplicity), the
         search windows, the reach of the detection and the background grid."""
         c = self.config
-        sy, sx = target.scale
+        sy, sx = self._units(target)
         d = np.arange(-c.target_shift, c.target_shift + 1)
         pr, pc = np.round(d * sy).astype(int), np.round(d * sx).astype(int)
         sr, sc = int(round(c.search * sy)), int(round(c.search * sx))
@@ -340,7 +373,15 @@ class Tracker:
         cy, cx = target.centre
         rows, cols = cy + offsets[:, 0] / sy, cx + offsets[:, 1] / sx
         ok = (rows >= 0) & (rows < frame.shape[0]) & (cols >= 0) & (cols < frame.shape[1])
-        return _Plan(tile, offsets[ok], search[ok], background[ok], anchor)
+        offsets = offsets[ok]
+        # the region cropped to the windows asked for and their margin (a
+        # target near the frame's edge needs less of the core's frame)
+        top = anchor[0] + offsets[:, 0].min() - c.margin
+        left = anchor[1] + offsets[:, 1].min() - c.margin
+        bottom = anchor[0] + offsets[:, 0].max() + c.window + c.margin
+        right = anchor[1] + offsets[:, 1].max() + c.window + c.margin
+        return _Plan(tile[top:bottom, left:right], offsets, search[ok], background[ok],
+                     (anchor[0] - top, anchor[1] - left))
 
     def _mosaic(self, plans):
         """Pack the regions in shelves into one frame the core takes."""
@@ -451,11 +492,11 @@ class Tracker:
     def _train(self, target, plan, fvs, at, *, first):
         """Train on the target crops around the (fractional) grid offset `at`
         and the background grid windows off them. A crop shifted by (dy, dx)
-        frame pixels sits at at + (dy * sy, dx * sx) grid pixels, between four
+        (config units) sits at at + (dy * uy, dx * ux) grid pixels, between four
         windows: it is their bilinear blend, each window a sample weighted by
         its share (sub-pixel crops from whole-pixel requests)."""
         c = self.config
-        sy, sx = target.scale
+        sy, sx = self._units(target)
         d = np.arange(-c.target_shift, c.target_shift + 1, dtype=np.float64)
         fr, fc = np.meshgrid(at[0] + d * sy, at[1] + d * sx, indexing="ij")
         fr, fc = fr.ravel(), fc.ravel()
@@ -486,6 +527,11 @@ class Tracker:
             target.mean, target.std = x.mean(axis=0), x.std(axis=0)
             target.std[target.std == 0] = 1.0
         xs = (x - target.mean) / target.std
+        if first or target.w is None:
+            target.memory = (xs, y, weights)
+        elif c.keep_first and target.memory is not None:
+            xs, y, weights = (np.concatenate([m, n]) for m, n in zip(target.memory,
+                                                                        (xs, y, weights)))
         w, b = fit_svm(xs, y, target.w, target.b,
                        iterations=c.first_iterations if first else c.iterations,
                        regularization=c.regularization, sample_weight=weights)
@@ -506,6 +552,12 @@ class Tracker:
 
     def start(self, frame):
         """Train on the first frame; the boxes as given."""
+        shape = np.shape(frame)[:2]
+        for t in self.targets:
+            r, c = t.centre
+            if not (0 <= r < shape[0] and 0 <= c < shape[1]):
+                raise ValueError(f"box {t.box.tolist()} has its centre outside the "
+                                 f"{shape[1]} x {shape[0]} frame")
         self.frame_index = 0
         return self._step(frame, first=True)
 

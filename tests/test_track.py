@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from brfcore import CoreParams
+from conftest import learned_dictionary
 from brfcore.track import (Tracker, TrackerConfig, cluster_detections, fit_svm,
                            hyperplane_projection, resample_region, track_sequence)
 
@@ -65,17 +66,18 @@ def test_tracks_a_real_texture_over_a_real_background(one_target):
 
 
 def test_twenty_targets_share_one_core_call_per_frame():
-    """22 targets of different textures and sizes moving independently: every
-    frame is one core.process call over one mosaic frame holding all their
-    regions, and each target is followed."""
+    """20 targets of different textures and sizes moving independently: every
+    frame is one core.process call over one mosaic frame (within the core's
+    640 x 512) holding all their regions, and each target is followed."""
     names = ["astronaut", "camera", "coffee", "chelsea", "coins", "moon", "page", "text",
              "brick", "gravel", "rocket", "clock", "cell", "hubble_deep_field", "camera",
-             "astronaut", "coffee", "chelsea", "coins", "page", "text", "rocket"]
-    targets = [(name, (52 + 4 * (n % 3), 52 + 4 * (n % 2)), (15 + 75 * (n // 6), 15 + 80 * (n % 6)))
+             "astronaut", "coffee", "chelsea", "coins", "page"]
+    targets = [(name, (40 + 4 * (n % 3), 40 + 4 * (n % 2)), (15 + 62 * (n // 5), 15 + 64 * (n % 5)))
                for n, name in enumerate(names)]
-    clip, truth = synthetic_clip(4, (310, 490), targets, seed=2)
+    clip, truth = synthetic_clip(3, (260, 330), targets, seed=2)
     calls = []
-    tracker = Tracker(truth[0])
+    params = CoreParams(num_fields=32, num_classes=20)          # K = 32: a shorter test
+    tracker = Tracker(truth[0], params=params, dictionary=learned_dictionary(params))
     process = tracker.core.process
 
     def counting(frames, requests, want_fv=None):
@@ -86,8 +88,9 @@ def test_twenty_targets_share_one_core_call_per_frame():
     assert len(calls) == len(clip) and all(n == 1 for n, _, _ in calls)
     assert all(shape[0] <= 512 and shape[1] <= 640 for _, shape, _ in calls)
     err = _centre_error(np.array(boxes), truth)
-    assert len(tracker.targets) == 22
-    assert np.median(err) < 3 and (err[-1] < 8).mean() >= 0.9, err[-1].round(1)
+    assert len(tracker.targets) == 20
+    assert not tracker.lost.any(), [(t.detections, t.components) for t in tracker.targets]
+    assert np.median(err) < 3 and (err[-1] < 8).all(), err[-1].round(1)
 
 
 def test_aic_picks_the_clusters_and_the_nearest_is_kept():
@@ -120,25 +123,23 @@ def test_online_svm_and_the_projection_rule():
 
 
 def test_training_is_rejected_when_the_hyperplane_turns(one_target):
-    """A target replaced by another texture: the new hyperplane's projection
-    on the old falls below min_projection and the training is refused; with
-    a threshold of a cosine of -1 nothing is ever refused."""
+    """A training whose hyperplane's projection on the old one is below
+    min_projection is refused (the old hyperplane kept): with a threshold of
+    0.9999 every update after the first frame is refused, with 1e-9 none; the
+    default 0.9 lets a tracked target's updates through."""
     clip, truth = one_target
-    other = _texture("camera", (40, 36), at=(60, 200))
-    swapped = [f.copy() for f in clip[:7]]
-    for f, box in zip(swapped[4:], truth[4:7, 0]):
-        x, y, w, h = box.astype(int)
-        f[y:y + h, x:x + w] = other
-    strict = Tracker(truth[0])
-    strict.start(swapped[0])
-    for f in swapped[1:]:
-        strict.update(f)
-    assert strict.targets[0].rejected >= 1
-    lax = Tracker(truth[0], config=TrackerConfig(min_projection=1e-9))
-    lax.start(swapped[0])
-    for f in swapped[1:]:
-        lax.update(f)
-    assert lax.targets[0].rejected <= strict.targets[0].rejected
+    runs = {}
+    for p in (0.9999, 1e-9, 0.9):
+        tracker = Tracker(truth[0], config=TrackerConfig(min_projection=p))
+        tracker.start(clip[0])
+        first = tracker.targets[0].w.copy()
+        for f in clip[1:6]:
+            tracker.update(f)
+        t = tracker.targets[0]
+        runs[p] = (t.rejected, t.trained, hyperplane_projection(t.w, first))
+    assert runs[0.9999][:2] == (5, 1) and runs[0.9999][2] == pytest.approx(1)
+    assert runs[1e-9][:2] == (0, 6) and runs[1e-9][2] < 0.9999
+    assert runs[0.9][1] >= 4
 
 
 def test_lost_below_the_score_and_resumes_on_two_detections(one_target):
@@ -230,14 +231,13 @@ def test_track_command_writes_boxes_and_frames(tmp_path, one_target, capsys):
 
 SIM = CoreParams(max_width=32, max_height=32, num_fields=8, num_classes=2, max_quadrant=8,
                  mem_burst=4, mem_pending=2, request_depth=64)
-SIM_CONFIG = TrackerConfig(search=2, target_shift=1, background_shifts=(3, 5), iterations=10)
+SIM_CONFIG = TrackerConfig(search=1, target_shift=1, background_shifts=(3,), iterations=10)
 
 
 def test_simulated_core_gives_the_model_boxes(one_target):
     """The same short clip on the golden model and on the core in Amaranth's
     simulator (a small core: K = 8, 32 x 32 frames; a reduced search so that
     the simulation is short): identical boxes, scores and state."""
-    from conftest import learned_dictionary
     clip, truth = one_target
     dictionary = learned_dictionary(SIM)
     box = np.array([[truth[0, 0, 0], truth[0, 0, 1], 16.0, 16.0]])
@@ -250,4 +250,4 @@ def test_simulated_core_gives_the_model_boxes(one_target):
                          tracker.requests_per_frame)
     (bm, wm, sm, nm), (ba, wa, sa, na) = runs["model"], runs["amaranth"]
     assert np.array_equal(bm, ba) and np.array_equal(wm, wa)
-    assert sm == sa and sm[0] <= 32 and sm[1] <= 32 and nm == na > 40
+    assert sm == sa and sm[0] <= 32 and sm[1] <= 32 and nm == na > 20

@@ -1,0 +1,62 @@
+"""`brfcore bench tracking` on a tiny sequence in the MILTrack layout written
+in tmp_path: the JSON holds every tracker's scores per sequence and their mean."""
+
+import json
+
+import numpy as np
+import pytest
+
+from brfcore.bench_track import PEERS, TRACKERS, score
+
+from test_track import synthetic_clip
+
+
+def test_scores_of_known_boxes():
+    gt = np.array([[10, 10, 20, 20], [0, 0, 0, 0], [10, 10, 20, 20], [10, 10, 20, 20]], float)
+    boxes = np.array([[10, 10, 20, 20], [99, 99, 5, 5], [40, 10, 20, 20], [15, 10, 20, 20]])
+    s = score(boxes, gt)                       # the unannotated row is not scored
+    assert s["frames_scored"] == 3
+    assert s["cle"] == pytest.approx((0 + 30 + 5) / 3, abs=1e-3)
+    assert s["precision20"] == pytest.approx(2 / 3, abs=1e-4)
+    assert s["coverage"] == pytest.approx(2 / 3, abs=1e-4)       # F = 0.75 at 5 px
+    assert s["success50"] == pytest.approx(2 / 3, abs=1e-4)      # IoU 0.6 at 5 px
+
+
+def _write_sequence(root, name, frames, truth):
+    from skimage.io import imsave
+    seq = root / name
+    (seq / "imgs").mkdir(parents=True)
+    first = 3
+    for n, f in enumerate(frames):
+        imsave(seq / "imgs" / f"img{first + n:05d}.png", f, check_contrast=False)
+    (seq / f"{name}_frames.txt").write_text(f"{first},{first + len(frames) - 1}\n")
+    rows = [",".join(f"{v:g}" for v in b) if n % 2 == 0 else "0,0,0,0"
+            for n, b in enumerate(truth)]
+    (seq / f"{name}_gt.txt").write_text("\n".join(rows) + "\n")
+    for run in (1, 2):
+        shifted = truth + [run, 0, 0, 0]
+        (seq / f"{name}_MIL_TR00{run}.txt").write_text(
+            "\n".join(",".join(f"{v:g}" for v in b) for b in shifted) + "\n")
+
+
+def test_bench_tracking_json(tmp_path, capsys):
+    from brfcore.cli import main
+    clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
+    _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
+    assert main(["bench", "tracking", "--data", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["sequences"]) == {"tiny"}
+    cv2_missing = bool(doc["missing"])
+    ran = set(doc["sequences"]["tiny"])
+    assert ran == (set(TRACKERS) - set(PEERS) if cv2_missing else set(TRACKERS))
+    for tracker, row in doc["sequences"]["tiny"].items():
+        assert set(row) >= {"cle", "precision20", "coverage", "fps"}
+        assert 0 <= row["precision20"] <= 1 and 0 <= row["coverage"] <= 1
+        assert doc["mean"][tracker]["precision20"] == row["precision20"]
+    ours = doc["sequences"]["tiny"]["brfcore"]
+    assert ours["cle"] < 5 and ours["precision20"] == 1.0 and ours["fps"] > 0
+    published = doc["sequences"]["tiny"]["miltrack_published"]
+    assert published["cle"] == pytest.approx(1.5) and published["fps"] is None
+    if cv2_missing:
+        assert "opencv-contrib-python-headless" in doc["missing"]["kcf"]
+    assert main(["bench", "tracking", "--data", str(tmp_path / "none"), "--json"]) == 2
