@@ -1,6 +1,5 @@
 """The `brfcore track` command and the `brfcore bench tracking` benchmark's arguments."""
 
-import json
 import sys
 import time
 from pathlib import Path

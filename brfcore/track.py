@@ -75,7 +75,7 @@ rescales. `scores="host"` instead computes w.FV + b in floating point from the
 FVs (the FVs are fetched for training in any case).
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 
