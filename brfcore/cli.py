@@ -290,7 +290,6 @@ def cmd_registers(args):
 def cmd_bench(args):
     from . import bench
     from . import bench_classify
-    from . import cli_track
     doc = {"model": bench.bench_model, "exactness": bench.bench_exactness,
            "band": bench.bench_band, "classify": bench_classify.run_from_args,
            "core": bench.bench_core, "tracking": cli_track.bench_from_args}[args.what](args)
