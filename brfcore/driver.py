@@ -192,13 +192,20 @@ def _check_wants(want_fv, groups):
     return out
 
 
-def model_results(params, dictionary, classifier, frames, groups, wants):
-    """[FrameResult] of the golden model."""
-    volumes = [extract_pfv(frame, dictionary, params) for frame in frames]
-    results = [FrameResult(fvs, classifier.likelihoods(fvs), classifier.labels(fvs),
-                           codes.astype(np.int64))
+def model_results(params, dictionary, classifier, frames, groups, wants, *, table=None):
+    """[FrameResult] of the golden model. `table`: a prebuilt ActivationTable
+    of `dictionary` (else extract_pfv builds one per frame)."""
+    volumes = [extract_pfv(frame, dictionary, params, table=table) for frame in frames]
+    results = [_frame_result(classifier, fvs, codes)
                for fvs, codes in group_results(volumes, groups, params)]
     return _drop_unwanted(results, wants)
+
+
+def _frame_result(classifier, fvs, codes):
+    """A FrameResult with the likelihoods computed once, the labels their
+    first largest row (what classifier.labels gives)."""
+    likelihoods = classifier.likelihoods(fvs)
+    return FrameResult(fvs, likelihoods, np.argmax(likelihoods, axis=1), codes.astype(np.int64))
 
 
 def _drop_unwanted(results, wants):
@@ -209,11 +216,27 @@ def _drop_unwanted(results, wants):
 
 
 class ModelCore(CoreDriver):
-    """The golden model behind the driver interface."""
+    """The golden model behind the driver interface. The dictionary's
+    activation table (the PFV of every patch code) is built once per loaded
+    dictionary, not per process() call."""
+
+    _table = None
+
+    def load_dictionary(self, dictionary):
+        super().load_dictionary(dictionary)
+        self._table = None                       # built on the next process()
 
     def _run(self, frames, groups, wants):
         return model_results(self.params, self.dictionary, self.classifier, frames, groups,
-                             wants)
+                             wants, table=self._activation_table())
+
+    def _activation_table(self):
+        from .model.extract import _LUT_MAX_BITS, ActivationTable
+        if self.params.patch_bits > _LUT_MAX_BITS:
+            return None                          # extract_pfv takes the packed path
+        if self._table is None:
+            self._table = ActivationTable(self.dictionary, self.params)
+        return self._table
 
 
 def first_difference(expected, got):

@@ -39,9 +39,19 @@ class QuantizedClassifier:
         return self
 
     def likelihoods(self, fvs):
-        """(N, J) int64 class likelihoods of (N, 4K) feature vectors."""
+        """(N, J) int64 class likelihoods of (N, 4K) feature vectors.
+
+        Exact integers: through a float64 matrix product (BLAS) when every
+        partial sum is below 2^53 in magnitude, else an int64 one."""
         fvs = np.asarray(fvs, dtype=np.int64)
-        return fvs @ np.asarray(self.coefs, np.int64).T + np.asarray(self.bias, np.int64)
+        coefs, bias = np.asarray(self.coefs, np.int64), np.asarray(self.bias, np.int64)
+        if fvs.size and coefs.size:
+            bound = float(np.abs(fvs).max()) * float(np.abs(coefs).max()) * fvs.shape[1] \
+                + float(np.abs(bias).max(initial=0))
+            if bound < 2.0 ** 52:
+                out = fvs.astype(np.float64) @ coefs.T.astype(np.float64)
+                return out.astype(np.int64) + bias
+        return fvs @ coefs.T + bias
 
     def labels(self, fvs):
         """(N,) label indices: the first largest likelihood."""
