@@ -13,10 +13,11 @@ The paper's tracker, per target:
             the training is rejected when the new hyperplane's projection on
             the old one (the cosine of their normals) is below 0.9.
     detect  every 16 x 16 window whose centre is within 30 pixels (x and y)
-            of the last position is scored; a window is a detection when its
-            projection on the hyperplane (the SVM's decision value) is at least
-            0.1; the detections' centres (target pixels) are clustered by a
-            Gaussian mixture whose number of components minimises the AIC, the
+            of the last position is scored; a window is a detection when the
+            projection of its FV on the hyperplane (its signed distance to it,
+            (w.x + b) / |w| on standardized FVs) is at least 0.1; the
+            detections' centres (target pixels) are clustered by a Gaussian
+            mixture whose number of components minimises the AIC, the
             component nearest the last centre is kept, and its mean is the new
             centre. Fewer than 2 target pixels in it: the target is lost for that
             frame (its box stays, no training), and it resumes on the first
@@ -32,8 +33,18 @@ shrink by 3, and a 3-pixel background shift is 1 grid pixel from the target).
 Measured on the first 150 frames of the five MILTrack sequences, "window"
 gave the better mean precision, and is the one parameter set used for all.
 
-Online training. Each training's samples are the current frame's and the first
-frame's (keep_first, the default: the first frame's samples are the only
+Online training. The paper trains "periodically" without a period: every
+5th frame here (train_every; when the target is found on it), the detection
+runs on every frame. Training every frame re-labels the positives at every
+frame's estimate, which is often a grid pixel (a sixteenth of the target) off,
+and the next hyperplane follows it. On the first 250 frames of the five
+sequences (precision at 20 px, david / dollar / faceocc / sylv / tiger1):
+decision value and every frame 0.56 / 0.44 / 1.0 / 0.98 / 0.28 (mean 0.65),
+distance and every frame 0.44 / 0.46 / 1.0 / 1.0 / 0.68, distance and every
+5th 0.64 / 0.94 / 1.0 / 1.0 / 0.24 (mean 0.76, the defaults). tiger1 swings
+between 0.24 and 0.88 on small changes (one lost frame decides it): the
+differences there are noise more than cause. Each training's samples are the
+current frame's and the first frame's (keep_first, the default: the first frame's samples are the only
 labels known to be right; without them the hyperplane followed occlusions,
 e.g. on faceocc); the 10 iterations start from the current hyperplane.
 Regularization (not in the paper): 0.01 on standardized FVs.
@@ -108,6 +119,16 @@ class TrackerConfig:
     units             "window": shifts and search in pixels of the 16 x 16 grid;
                       "frame": in pixels of the video frame
     keep_first        train on the first frame's samples too, every time
+    class_weight      "balanced": the two classes weigh the same in the SVM's loss
+                      (25 positives against ~3,000 negatives); "sample": every
+                      sample the same (the negatives dominate)
+    projection        what min_score bounds: "decision", the SVM's decision value
+                      w.x + b; "distance", the signed distance of the FV to the
+                      hyperplane (w.x + b) / |w| (on standardized FVs)
+    estimate          the new centre from the kept cluster: "mean" of its target
+                      pixels (the paper's "average pixels location"), "weighted"
+                      by score - min_score, or the "peak" window's
+    train_every       train on every n-th frame only (the paper: "periodically")
     """
     window: int = 16
     target_shift: int = 2
@@ -123,13 +144,17 @@ class TrackerConfig:
     margin: int = 2
     units: str = "window"
     keep_first: bool = True
+    class_weight: str = "balanced"
+    projection: str = "distance"
+    estimate: str = "mean"
+    train_every: int = 5
 
     def __post_init__(self):
         if self.units not in ("frame", "window"):
             raise ValueError(f"units = {self.units!r}: allowed 'frame' (pixels of the video) "
                              f"or 'window' (pixels of the {self.window} x {self.window} grid)")
         for name in ("window", "search", "first_iterations", "iterations", "min_detections",
-                     "max_components"):
+                     "max_components", "train_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
@@ -142,6 +167,12 @@ class TrackerConfig:
             raise ValueError(f"background_shifts = {shifts!r}: allowed integers larger than "
                              f"target_shift = {self.target_shift}")
         object.__setattr__(self, "background_shifts", shifts)
+        for name, allowed in (("class_weight", ("balanced", "sample")),
+                              ("projection", ("decision", "distance")),
+                              ("estimate", ("mean", "weighted", "peak"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} = {getattr(self, name)!r}: allowed "
+                                 f"{', '.join(map(repr, allowed))}")
         if not 0 < self.min_projection <= 1:
             raise ValueError(f"min_projection = {self.min_projection} is out of range: "
                              f"allowed 0 < p <= 1")
@@ -185,7 +216,8 @@ def resample_region(frame, centre, scale, anchor, shape):
 
 # -- the online SVM ----------------------------------------------------------------------
 
-def fit_svm(x, y, w0=None, b0=0.0, *, iterations, regularization, sample_weight=None):
+def fit_svm(x, y, w0=None, b0=0.0, *, iterations, regularization, sample_weight=None,
+            balanced=True):
     """A linear SVM (L2-regularized squared hinge, the two classes weighted
     equally) trained by at most `iterations` L-BFGS iterations from (w0, b0).
 
@@ -197,7 +229,10 @@ def fit_svm(x, y, w0=None, b0=0.0, *, iterations, regularization, sample_weight=
     if pos.all() or not pos.any():
         raise ValueError("the SVM needs samples of both classes")
     sw = np.ones(len(y)) if sample_weight is None else np.asarray(sample_weight, np.float64)
-    weight = np.where(pos, 0.5 * sw / sw[pos].sum(), 0.5 * sw / sw[~pos].sum())
+    if balanced:
+        weight = np.where(pos, 0.5 * sw / sw[pos].sum(), 0.5 * sw / sw[~pos].sum())
+    else:
+        weight = sw / sw.sum()
     lam = regularization
 
     def loss(theta):
@@ -467,7 +502,7 @@ class Tracker:
                 self._train(target, plan, result.fvs[rows], (0.0, 0.0), first=True)
                 continue
             found = self._detect(j, target, plan, result, rows)
-            if found is not None:
+            if found is not None and self.frame_index % self.config.train_every == 0:
                 self._train(target, plan, result.fvs[rows], found, first=False)
         return self.boxes
 
@@ -475,7 +510,11 @@ class Tracker:
         """Move the target to its kept cluster's mean; the rounded offset, or None if lost."""
         c = self.config
         scores = self._scores(j, target, result, rows[plan.search])
-        points = plan.offsets[plan.search][scores >= c.min_score].astype(np.float64)
+        if c.projection == "distance":
+            scores = scores / max(np.linalg.norm(target.w), 1e-12)
+        hit = scores >= c.min_score
+        points = plan.offsets[plan.search][hit].astype(np.float64)
+        scores = scores[hit]
         keep, target.components = cluster_detections(points, (0.0, 0.0),
                                                      max_components=c.max_components)
         target.detections = int(keep.sum())
@@ -483,7 +522,13 @@ class Tracker:
             target.lost = True
             return None
         target.lost = False
-        dr, dc = points[keep].mean(axis=0)
+        if c.estimate == "mean":
+            dr, dc = points[keep].mean(axis=0)
+        elif c.estimate == "weighted":
+            wt = scores[keep] - c.min_score + 1e-9
+            dr, dc = (points[keep] * wt[:, None]).sum(axis=0) / wt.sum()
+        else:
+            dr, dc = points[keep][np.argmax(scores[keep])]
         sy, sx = target.scale
         target.box[0] += dc / sx
         target.box[1] += dr / sy
@@ -534,7 +579,8 @@ class Tracker:
                                                                         (xs, y, weights)))
         w, b = fit_svm(xs, y, target.w, target.b,
                        iterations=c.first_iterations if first else c.iterations,
-                       regularization=c.regularization, sample_weight=weights)
+                       regularization=c.regularization, sample_weight=weights,
+                       balanced=c.class_weight == "balanced")
         if target.w is not None and hyperplane_projection(w, target.w) < c.min_projection:
             target.rejected += 1
             return

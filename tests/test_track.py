@@ -130,7 +130,7 @@ def test_training_is_rejected_when_the_hyperplane_turns(one_target):
     clip, truth = one_target
     runs = {}
     for p in (0.9999, 1e-9, 0.9):
-        tracker = Tracker(truth[0], config=TrackerConfig(min_projection=p))
+        tracker = Tracker(truth[0], config=TrackerConfig(min_projection=p, train_every=1))
         tracker.start(clip[0])
         first = tracker.targets[0].w.copy()
         for f in clip[1:6]:
@@ -140,6 +140,12 @@ def test_training_is_rejected_when_the_hyperplane_turns(one_target):
     assert runs[0.9999][:2] == (5, 1) and runs[0.9999][2] == pytest.approx(1)
     assert runs[1e-9][:2] == (0, 6) and runs[1e-9][2] < 0.9999
     assert runs[0.9][1] >= 4
+    # the default trains periodically: on frames 0 and 5 of 0..5
+    tracker = Tracker(truth[0])
+    tracker.start(clip[0])
+    for f in clip[1:6]:
+        tracker.update(f)
+    assert tracker.targets[0].trained + tracker.targets[0].rejected == 2
 
 
 def test_lost_below_the_score_and_resumes_on_two_detections(one_target):
@@ -186,6 +192,9 @@ def test_refusals():
         TrackerConfig(window=15)
     with pytest.raises(ValueError, match="background_shifts"):
         TrackerConfig(background_shifts=(1, 5))
+    for name in ("class_weight", "projection", "estimate"):
+        with pytest.raises(ValueError, match=name):
+            TrackerConfig(**{name: "nonsense"})
     tracker = Tracker([[0, 0, 10, 10]])
     with pytest.raises(RuntimeError, match="start"):
         tracker.update(np.zeros((40, 40), np.uint8))
