@@ -228,10 +228,6 @@ def plot_curves(curves, doc, path):
 def add_arguments(p):
     """The options of `brfcore bench detect` that the shared bench parser lacks."""
     p.add_argument("--detector", help="detect: a detector file (default: the bundled one)")
-    p.add_argument("--sequences", nargs="+", default=list(SEQUENCES),
-                   help="detect: sequences under --data")
-    p.add_argument("--backend", default="model",
-                   help="detect: the driver backend (model, amaranth, icarus, verilator)")
     p.add_argument("--image-scale", type=float, default=DEFAULT_IMAGE_SCALE,
                    help="detect: resize factor applied before the scale space")
     p.add_argument("--mode", choices=["frames", "windows"], default="frames",
@@ -252,7 +248,7 @@ def run_from_args(args):
     from .model.detect import Detector
     path = getattr(args, "detector", None)
     return run(data, detector=Detector.load(path) if path else None,
-               sequences=getattr(args, "sequences", SEQUENCES),
+               sequences=getattr(args, "sequences", None) or SEQUENCES,
                backend=getattr(args, "backend", "model"),
                image_scale=getattr(args, "image_scale", DEFAULT_IMAGE_SCALE),
                mode=getattr(args, "mode", "frames"), limit=getattr(args, "limit", None),
