@@ -84,9 +84,11 @@ def test_core_in_verilog(camera, simulator):
 def test_full_frames_on_verilator(camera):
     """The paper's configuration (640 x 512, K = 100, J = 10, R = 64): two real
     frames back to back, each with the detection pattern (64 x 64 windows,
-    step 32) and random rectangles of all sizes, random memory timing, idle
-    video and result backpressure; every FV, likelihood, label and status
-    counter against the model."""
+    step 32) and random rectangles of all sizes (three of them bad), idle video
+    and result backpressure; every FV, likelihood, label and status counter
+    against the model. The memory answers after 20 cycles, as in `brfcore bench
+    core` (the same Verilog: one Verilator build); random memory timing is
+    test_core_in_verilog's."""
     from brfcore.model import default_dictionary
     from brfcore.model.images import benchmark_frame
     from conftest import random_rects
@@ -101,5 +103,5 @@ def test_full_frames_on_verilator(camera):
         groups.append(rects[np.argsort(rects[:, 0], kind="stable")].tolist())
     case = system_case(p, default_dictionary(), _model(p, 4), frames, groups, idle=0.05,
                        backpressure=0.2, seed=12)
-    dut = SystemBench(p, timing=MemoryTiming(wait=20, latency=20, spread=10, gap=50))
+    dut = SystemBench(p, timing=MemoryTiming(latency=20))
     assert_matches(case, run_case(case, dut, "verilator"))
