@@ -99,7 +99,7 @@ def test_full_frames_on_verilator(camera):
     for frame in frames:
         rects = np.concatenate([sliding_windows(frame.shape, 64, 32),
                                 random_rects(rng, 60, frame.shape, 64),
-                                [[0, 0, 511, 70], [5, 5, 3, 9], [500, 600, 520, 630]]])
+                                [[0, 0, 511, 70], [5, 5, 3, 9], [480, 620, 500, 650]]])
         groups.append(rects[np.argsort(rects[:, 0], kind="stable")].tolist())
     case = system_case(p, default_dictionary(), _model(p, 4), frames, groups, idle=0.05,
                        backpressure=0.2, seed=12)
