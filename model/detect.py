@@ -51,6 +51,7 @@ import numpy as np
 from .classify import QuantizedClassifier, train_classifier
 from .dictionary import Dictionary
 from .extract import ActivationTable, extract_pfv
+from .fileformat import read_document
 from .pool import pool_features
 
 __all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "sliding_windows",
@@ -196,15 +197,7 @@ class Detector:
 
     @classmethod
     def from_json(cls, text):
-        try:
-            doc = json.loads(text)
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ValueError(f"not a detector file: {e}") from None
-        if not isinstance(doc, dict) or doc.get("format") != DETECTOR_FORMAT:
-            raise ValueError(f"not a detector file: \"format\" must be \"{DETECTOR_FORMAT}\"")
-        if doc.get("version") != DETECTOR_VERSION:
-            raise ValueError(f"detector version {doc.get('version')!r} is not supported: "
-                             f"allowed {DETECTOR_VERSION}")
+        doc = read_document(text, DETECTOR_FORMAT, DETECTOR_VERSION, "detector")
         try:
             c = doc["classifier"]
             classifier = QuantizedClassifier(np.array(c["coefs"], np.int64),

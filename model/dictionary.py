@@ -17,6 +17,8 @@ from importlib import resources
 
 import numpy as np
 
+from .fileformat import read_document
+
 __all__ = ["Dictionary", "DictionaryError", "default_dictionary"]
 
 FORMAT = "brfcore-dictionary"
@@ -91,15 +93,7 @@ class Dictionary:
 
     @classmethod
     def from_json(cls, text):
-        try:
-            doc = json.loads(text)
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DictionaryError(f"not a dictionary file: {e}") from None
-        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise DictionaryError(f"not a dictionary file: \"format\" must be \"{FORMAT}\"")
-        if doc.get("version") != VERSION:
-            raise DictionaryError(f"dictionary version {doc.get('version')!r} is not "
-                                  f"supported: allowed {VERSION}")
+        doc = read_document(text, FORMAT, VERSION, "dictionary", DictionaryError)
         try:
             fields_ = [int(f, 16) for f in doc["fields"]]
             w, k = doc["patch_size"], doc["num_fields"]
