@@ -48,6 +48,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..params import CoreParams
 from .classify import QuantizedClassifier, train_classifier
 from .dictionary import Dictionary
 from .extract import ActivationTable, extract_pfv
@@ -120,9 +121,9 @@ class Detector:
     step: int = 8
     threshold: float = 0.0
     overlap: float = 0.3
-    coef_bits: int = 10
-    bias_bits: int = 24
-    sparsity: float = 0.5
+    coef_bits: int = CoreParams.coef_bits         # the core's defaults: one source
+    bias_bits: int = CoreParams.bias_bits
+    sparsity: float = CoreParams.sparsity
     meta: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
@@ -159,7 +160,6 @@ class Detector:
         cols): `base` (default CoreParams()) with K, W, J = 2 and the class
         matrix widths of the detector, its frame and request limits raised
         where the frames or windows need more."""
-        from ..params import CoreParams
         base = CoreParams() if base is None else base
         rows = max([base.max_height] + [s[0] for s in shapes])
         cols = max([base.max_width] + [s[1] for s in shapes])
