@@ -105,3 +105,144 @@ def test_full_frames_on_verilator(camera):
                        backpressure=0.2, seed=12)
     dut = SystemBench(p, timing=MemoryTiming(latency=20))
     assert_matches(case, run_case(case, dut, "verilator"))
+
+
+def test_requests_through_the_registers(camera):
+    """A CPU without DMA beside the request sink (Core's merge of the two):
+    group 0 of frame 0 from the sink, group 1 all from the CPU (REQUEST_*,
+    polling STATUS, reading RESULT_META, _FV when wanted, _LIKELIHOOD, then
+    RESULT_POP), group 2 from both at once, its `last` from the sink once the
+    CPU's part is taken; each result goes back where its request came from,
+    in order, and equals the model's; random idle, backpressure, memory timing."""
+    from amaranth.hdl import Value
+    from amaranth.lib import data
+    from amaranth.sim import Simulator
+    from brfcore.hdl.core import core_request_layout, core_result_layout
+    from brfcore.model import extract_pfv
+    from brfcore.model.avalon_video import control_packet, video_packet
+    from brfcore.model.store import group_results
+    from brfcore.programs import classifier_program, dictionary_program
+    from brfcore.registers import RegisterMap
+    from brfcore.sim.cpu import CpuResult, RegisterCpu
+    from brfcore.sim.system import video_beat_layout
+    from conftest import random_rects
+    p, rmap = SMALL, RegisterMap(SMALL)
+    frames = [camera[100:124, 200:232], camera[300:320, 50:78], camera[200:224, 100:132]]
+    dictionary, model = learned_dictionary(p), _model(p, 7)
+    rng = np.random.default_rng(8)
+    bad = [[0, 0, 24, 3], [5, 5, 3, 9], [8, 0, 23, 15]]     # out of frame, inverted, too big
+    g0 = [("sink", r) for r in _windows((24, 32), 12, 6) + bad[:1]]
+    g1 = [("cpu", r) for r in random_rects(rng, 5, (20, 28), 8).tolist() + bad[1:]]
+    g2 = [("cpu", r) for r in random_rects(rng, 4, (24, 32), 8).tolist() + bad[:1]] + \
+         [("sink", r) for r in _windows((24, 32), 12, 8) + bad[2:]] + [("sink", [16, 20, 23, 31])]
+    groups = [g0, g1, g2]
+    volumes = [extract_pfv(f, dictionary, p) for f in frames]
+    expected, plan, tag = {}, {"sink": [], "cpu": []}, 0
+    for g, (fvs, codes) in enumerate(group_results(volumes, [[r for _, r in grp] for grp in groups],
+                                                   p)):
+        cl, labels = model.likelihoods(fvs), model.labels(fvs)
+        for k, (source, rect) in enumerate(groups[g]):
+            last, want = int(k == len(groups[g]) - 1), tag % 3 != 0
+            expected[tag] = CpuResult(tag, last, int(want), int(codes[k]), int(labels[k]),
+                                      tuple(int(v) for v in cl[k]), tuple(int(v) for v in fvs[k]) if want else ())
+            plan[source].append((g, rect, tag, want, last))
+            tag += 1
+    bad_requests = sum(int((c != 0).sum()) for _, c in group_results(volumes, [
+        [r for _, r in grp] for grp in groups], p))
+
+    bench = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=7, gap=10))
+    flags, got = set(), {"sink": [], "cpu": []}
+    beat, req, res = video_beat_layout(p), core_request_layout(p), core_result_layout(p)
+    sim_rng = np.random.default_rng(9)
+    limit = 400_000
+
+    async def until(ctx, flag):
+        for _ in range(limit):
+            if flag in flags:
+                return
+            await ctx.tick()
+        raise AssertionError(f"{flag} never came")
+
+    async def put(ctx, port, word, idle):
+        while sim_rng.random() < idle:
+            await ctx.tick()
+        ctx.set(Value.cast(port.payload), word)
+        ctx.set(port.valid, 1)
+        await ctx.tick().until(port.ready)
+        ctx.set(port.valid, 0)
+
+    async def video(ctx):
+        await until(ctx, "loaded")
+        for frame in frames:
+            for b in control_packet(frame.shape[1], frame.shape[0]) + video_packet(frame):
+                await put(ctx, bench.video, beat.const(
+                    {"data": b.data, "sop": int(b.sop), "eop": int(b.eop)}).as_value().value, 0.1)
+
+    async def sink_requests(ctx):
+        await until(ctx, "loaded")
+        for g, rect, tag, want, last in plan["sink"]:
+            # group 2 only after the CPU's group 1 is taken; its last after the CPU's part
+            await until(ctx, "loaded" if g == 0 else "cpu taken 2" if last else "cpu taken 1")
+            await put(ctx, bench.requests, req.const({
+                "r0": rect[0], "c0": rect[1], "r1": rect[2], "c1": rect[3],
+                "tag": {"tag": {"want_fv": int(want), "tag": tag}, "last": last}})
+                .as_value().value, 0.2)
+            if last:
+                flags.add(f"sink taken {g}")
+
+    async def sink_results(ctx):
+        out = bench.results
+        while len(got["sink"]) < len(plan["sink"]):
+            ready = sim_rng.random() > 0.3
+            ctx.set(out.ready, ready)
+            _, _, valid, word = await ctx.tick().sample(out.valid, Value.cast(out.payload))
+            if valid and ready:
+                v = data.Const(res, word)
+                want = v.want_fv
+                got["sink"].append(CpuResult(
+                    v.tag.tag, v.tag.last, want, v.tag.error, v.label,
+                    tuple(v.likelihoods[j] for j in range(p.num_classes)),
+                    tuple(v.fv[i] for i in range(p.feature_len)) if want else ()))
+        ctx.set(out.ready, 0)
+
+    async def cpu(ctx):
+        c = RegisterCpu(ctx, bench, idle=0.2, seed=10)
+        await c.run(dictionary_program(p, dictionary) + classifier_program(p, model) +
+                    [(rmap.offset("CONTROL"), rmap.encode("CONTROL", ENABLE=1))])
+        assert await c.read("ID_MAGIC") == 0x42524643
+        flags.add("loaded")
+        queue, confirm = list(plan["cpu"]), None
+        for _ in range(20_000):                  # STATUS polls
+            if not queue and confirm is None and len(got["cpu"]) == len(plan["cpu"]):
+                break
+            status = await c.read_fields("STATUS")
+            if status["RESULT_VALID"]:
+                got["cpu"].append(await c.take_result())
+            elif confirm is not None and status["REQUEST_READY"]:
+                flags.add(confirm)               # the core has taken the group's CPU part
+                confirm = None
+            elif queue and status["REQUEST_READY"] and (queue[0][0] < 1 or "sink taken 0" in flags):
+                g, rect, tag, want, last = queue.pop(0)
+                await c.push(rect, tag=tag, want_fv=want, last=bool(last))
+                if last or not queue or queue[0][0] != g:
+                    confirm = f"cpu taken {g}"
+        else:
+            raise AssertionError(f"the CPU saw {len(got['cpu'])} of {len(plan['cpu'])} results")
+        while len(got["sink"]) < len(plan["sink"]):
+            await ctx.tick()
+        counts = {name: (await c.read_fields(name))["VALUE"] for name in
+                  ("FRAME_COUNT", "VIDEO_ERROR_COUNT", "REQUEST_ERROR_COUNT", "OVERFLOW_COUNT")}
+        assert counts == {"FRAME_COUNT": 3, "VIDEO_ERROR_COUNT": 0,
+                          "REQUEST_ERROR_COUNT": bad_requests, "OVERFLOW_COUNT": 0}
+        assert ctx.get(bench.violations) == 0
+
+    sim = Simulator(bench)
+    sim.add_clock(1e-8)
+    for process in (video, sink_requests, sink_results, cpu):
+        sim.add_testbench(process)
+    sim.run()
+    for source in ("sink", "cpu"):
+        tags = [tag for _, _, tag, _, _ in plan[source]]
+        assert [r.tag for r in got[source]] == tags, f"{source}: results out of order or lost"
+        for r in got[source]:
+            assert r == expected[r.tag], f"{source} result {r.tag}"
