@@ -123,6 +123,9 @@ class Classifier(wiring.Component):
         The initial contents (the RAMs' configuration image): its rows,
         biases and row count R. None: J rows of zeros, R = J. Rows past the
         model's hold zeros. A reset restores R, not the RAMs.
+    config_domain : str
+        The domain of R (default "sync"): one whose reset the datapath's does
+        not include keeps R through that reset (the core's soft reset).
 
     Members
     -------
@@ -147,8 +150,8 @@ class Classifier(wiring.Component):
     then), cycles_for(rows), expected_cycles(n).
     """
 
-    def __init__(self, params, *, macs=None, tag=unsigned(0), model=None):
-        self.params = params
+    def __init__(self, params, *, macs=None, tag=unsigned(0), model=None, config_domain="sync"):
+        self.params, self._config = params, config_domain
         self.macs, self.rows = _check(self, params, macs, model)
         self.groups = -(-params.feature_len // self.macs)
         self._model, self._tag = model, tag
@@ -241,7 +244,7 @@ class Classifier(wiring.Component):
         ]
         with m.If(load1_valid & (load1.kind == ClassLoadKind.ROWS) &
                   (load1.value >= 1) & (load1.value <= rows_max)):
-            m.d.sync += rows.eq(load1.value)
+            m.d[self._config] += rows.eq(load1.value)
 
         # -- accept a FV once the loads before it are written; it stays in `work`
         # until its result is taken ---------------------------------------------

@@ -17,15 +17,14 @@ CONTROL.ENABLE (reset 0) lets video in; until then the video input holds its
 source. COMMAND.SOFT_RESET resets the datapath (extractor, PFV store,
 classifier, their counters) for one cycle, at any time: AvalonResetGuard
 finishes the external-memory transaction under way and swallows the answers
-of reads from before. The class matrix RAM and the registers stay; the
-dictionary and the row count return to their build-time values (reload them
-after a soft reset); and
-video pixels still in the crossing FIFO are dropped up to the next frame
-start (counted once as NO_SOF). Legal: everything CoreParams allows with
+of reads from before. What was loaded stays: the registers, the dictionary
+(both banks; a commit still waiting is applied at once), the class matrix and
+the row count. Video pixels still in the crossing FIFO are dropped up to the
+next frame start (counted once as NO_SOF). Legal: everything CoreParams allows with
 pixel_bits >= 4 (the Avalon-ST Video type nibble).
 """
 
-from amaranth.hdl import Module, Mux, ResetInserter, unsigned
+from amaranth.hdl import ClockDomain, ClockSignal, Module, Mux, ResetInserter, ResetSignal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -82,9 +81,15 @@ class Core(wiring.Component):
         m.submodules.csr = csr = ControlStatus(p)
         m.submodules.video_input = video = VideoInput(p, fifo_depth=self._video_fifo_depth,
                                                       pixel_domain=self._video_clock)
-        extract = FeatureExtractor(p, dictionary=self._dictionary, fold=self._fold)
+        # what was loaded (the dictionary, R) lives in `config`: the core clock,
+        # the core's reset, and not the soft reset the datapath's `sync` gets
+        m.domains.config = ClockDomain("config", local=True)
+        m.d.comb += [ClockSignal("config").eq(ClockSignal()),
+                     ResetSignal("config").eq(ResetSignal())]
+        extract = FeatureExtractor(p, dictionary=self._dictionary, fold=self._fold,
+                                   config_domain="config")
         regions = RegionClassifier(p, tag=_SOURCE, macs=self._macs, model=self._model,
-                                   store="band")
+                                   store="band", config_domain="config")
         datapath = ResetInserter({"sync": csr.control.soft_reset})
         m.submodules.extract = datapath(extract)
         m.submodules.regions = datapath(regions)

@@ -75,11 +75,18 @@ class HammingDistance(wiring.Component):
         fields at once); keep it away from `busy`.
     busy : Out(1)
         A patch is being compared with the fields (fold < K only).
+
+    Parameters
+    ----------
+    config_domain : str
+        The domain of the loaded fields (default "sync"): a domain on the same
+        clock whose reset the datapath's does not include keeps them through
+        that reset (the core's soft reset).
     """
 
     def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
-                 double_buffered=False):
-        self.params = params
+                 double_buffered=False, config_domain="sync"):
+        self.params, self._config = params, config_domain
         self.fold = params.num_fields if fold is None else fold
         self._init = _check(self, params, dictionary, self.fold)
         self.double_buffered = double_buffered
@@ -103,10 +110,10 @@ class HammingDistance(wiring.Component):
             written = Array(Signal(p.patch_bits, init=init, name=f"shadow{k}",
                                    ) for k, init in enumerate(self._init))
             with m.If(self.swap):
-                m.d.sync += [f.eq(w) for f, w in zip(fields, written)]
+                m.d[self._config] += [f.eq(w) for f, w in zip(fields, written)]
         m.d.comb += self.load.ready.eq(1)
         with m.If(self.load.valid & (self.load.payload.index < p.num_fields)):
-            m.d.sync += written[self.load.payload.index].eq(self.load.payload.field)
+            m.d[self._config] += written[self.load.payload.index].eq(self.load.payload.field)
 
         o_free = ~self.o.valid | self.o.ready
         if groups == 1:
@@ -171,15 +178,18 @@ class PatchDistance(wiring.Component):
         from `busy`.
     busy : Out(1)
         A patch is inside the block.
+
+    config_domain: as HammingDistance's.
     """
 
     def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
-                 double_buffered=False):
+                 double_buffered=False, config_domain="sync"):
         self.params = params
         self._tag, self.double_buffered = tag, double_buffered
         try:
             self._distance = HammingDistance(params, dictionary=dictionary, fold=fold, tag=tag,
-                                             double_buffered=double_buffered)
+                                             double_buffered=double_buffered,
+                                             config_domain=config_domain)
         except Exception:
             self._MustUse__silence = True
             raise

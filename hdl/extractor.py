@@ -39,14 +39,17 @@ class FeatureExtractor(wiring.Component):
         Dictionary writes (index, field, commit) to the shadow bank.
     status : Out(video_status_signature(params))
         Frames taken, malformed frames, the last error, frame in progress.
+
+    config_domain: the domain of both dictionary banks and of a commit that
+    waits (default "sync"); see HammingDistance.
     """
 
-    def __init__(self, params, *, dictionary=None, fold=None):
-        self.params = params
+    def __init__(self, params, *, dictionary=None, fold=None, config_domain="sync"):
+        self.params, self._config = params, config_domain
         tag = pixel_tag_layout(params)
         self._take = TakePatch(params)
         self._distance = PatchDistance(params, dictionary=dictionary, fold=fold, tag=tag,
-                                       double_buffered=True)
+                                       double_buffered=True, config_domain=config_domain)
         self._threshold = SigmaThreshold(params, tag=tag)
         self.cycles_per_pixel = self._distance.cycles_per_patch
         self.latency = self._take.latency + self._distance.latency + self._threshold.latency
@@ -90,9 +93,9 @@ class FeatureExtractor(wiring.Component):
         ]
         wiring.connect(m, take.status, wiring.flipped(self.status))
         with m.If(self.load.valid & self.load.ready & self.load.payload.commit):
-            m.d.sync += pending.eq(1)
+            m.d[self._config] += pending.eq(1)
         with m.Elif(pending & boundary):
-            m.d.sync += pending.eq(0)
+            m.d[self._config] += pending.eq(0)
 
         tag = threshold.o.payload.tag
         m.d.comb += [

@@ -55,17 +55,19 @@ class RegionClassifier(wiring.Component):
         Class matrix writes (Classifier).
     mem : Out(avalon_master_signature(params))
         With store="band": the external memory.
+
+    config_domain: the domain of the classifier's row count R (Classifier).
     """
 
     def __init__(self, params, *, tag=unsigned(0), macs=None, model=None, store="frame",
-                 init=None, size=(0, 0)):
+                 init=None, size=(0, 0), config_domain="sync"):
         if store not in ("frame", "band"):
             raise ValueError(f"store = {store!r} is not supported: allowed 'frame', 'band'")
         self.params, self.store = params, store
         self._pooler = (BandPooler(params, tag=_inner_tag(tag)) if store == "band" else
                         FramePooler(params, tag=_inner_tag(tag), init=init, size=size))
         self._classifier = Classifier(params, macs=macs, model=model,
-                                      tag=_result_tag(tag, store))
+                                      tag=_result_tag(tag, store), config_domain=config_domain)
         self.cycles_per_fv = self._classifier.cycles_per_fv
         members = {
             "pfv": In(stream.Signature(pfv_layout(params, pixel_tag_layout(params)))),

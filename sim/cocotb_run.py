@@ -8,6 +8,7 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -56,6 +57,22 @@ def emit_verilog(component, name="top"):
     return verilog.convert(component, name=name, emit_src=False)
 
 
+_TIME_ZERO = re.compile(r"reg (\\\$auto\$verilog_backend\.cc:\d+:dump_module\$\d+) +\s*= 0;")
+
+
+def for_icarus(text):
+    """The Verilog with yosys' time-0 trigger made an event Icarus sees.
+
+    Yosys starts every `always @*` block by reading a register declared
+    `= 0`, so that simulators run it once at time 0; Icarus applies a
+    declaration's value without an event, so such a block first runs when an
+    input changes, and a register fed by one (a reset-less synchronizer, a
+    value the reset does not touch) latches X on the first edge. Assigned in
+    an `initial` after #0 instead, X -> 0 is an event every block sees.
+    """
+    return _TIME_ZERO.sub(lambda m: f"reg {m[1]} ;\n  initial #0 {m[1]}  = 1'h0;", text)
+
+
 def _build_root():
     return Path(os.environ.get("BRFCORE_BUILD_DIR", "build")).resolve() / "sim"
 
@@ -74,6 +91,8 @@ def simulate_verilog(component, config, simulator, *, name="top", waves=None):
     _environment()
     from cocotb_tools.runner import get_runner
     text = emit_verilog(component, name)
+    if simulator == "icarus":
+        text = for_icarus(text)
     key = hashlib.sha256(f"{simulator}\0{bool(waves)}\0{name}\0{text}".encode()).hexdigest()[:16]
     build_dir = _build_root() / f"{simulator}-{name}-{key}"
     build_dir.mkdir(parents=True, exist_ok=True)

@@ -103,8 +103,9 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
 
     `reset_at`: COMMAND.SOFT_RESET on that cycle, in the middle of frames[0]
     (which then has no group and counts once as a NO_SOF error: its pixels
-    after the reset), then the dictionary and the row count loaded again; the
-    other frames and the requests come after that.
+    after the reset); nothing is loaded again (the reset keeps the dictionary,
+    the class matrix and the row count); the other frames and the requests
+    come after that.
 
     `frames` = [frame or (frame, cut)]: a frame cut after `cut` pixels of its
     first row is malformed and stores no row (its group is all OUT_OF_FRAME:
@@ -138,11 +139,7 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
         inputs += [("video", w, start) for w in _beats(params, frames[0])]
         inputs.append(write(rmap.offset("COMMAND"), rmap.encode("COMMAND", SOFT_RESET=1))
                       + (reset_at,))
-        # the dictionary and the row count are back at their build-time values
-        reload = dictionary_program(params, dictionary) + [
-            (rmap.offset("CLASS_ROWS"), rmap.encode("CLASS_ROWS", ROWS=len(model.bias)))]
-        inputs += [write(a, w) for a, w in reload]
-        frames, start, errors = frames[1:], reset_at + 200 + 4 * len(reload), 1
+        frames, start, errors = frames[1:], reset_at + 200, 1
 
     good = []
     for frame in frames:

@@ -16,12 +16,12 @@ SMALL = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3, max
                    band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
 
 
-def _model(params, seed):
+def _model(params, seed, rows=None):
+    rows = params.num_classes if rows is None else rows
     rng = np.random.default_rng(seed)
-    coefs = rng.integers(*params.coef_range, (params.num_classes, params.feature_len),
-                         endpoint=True)
-    bias = rng.integers(*params.bias_range, params.num_classes, endpoint=True)
-    return QuantizedClassifier(coefs, bias, np.arange(params.num_classes))
+    coefs = rng.integers(*params.coef_range, (rows, params.feature_len), endpoint=True)
+    bias = rng.integers(*params.bias_range, rows, endpoint=True)
+    return QuantizedClassifier(coefs, bias, np.arange(rows))
 
 
 def _windows(shape, side, step):
@@ -45,17 +45,20 @@ def test_frames_through_the_core(camera):
 
 def test_soft_reset_in_mid_frame(camera):
     """A soft reset while a frame streams in and its PFVs are being written:
-    the next frame and its requests are served exactly, nothing hangs, the
-    leftover pixels count once as a video error."""
+    the next frame and its requests are served exactly with what was loaded
+    before (the dictionary, a class matrix of R = 2 < J rows over the build's
+    J rows: nothing reloaded), nothing hangs, the leftover pixels count once as a video error."""
     p = SMALL
     frames = [camera[200:224, 100:132], camera[100:124, 200:232]]
     groups = [_windows((24, 32), 12, 4) + [[0, 0, 23, 15], [3, 3, 2, 2]]]
-    dictionary, model = learned_dictionary(p), _model(p, 2)
+    dictionary, model = learned_dictionary(p), _model(p, 2, rows=2)
     probe = system_case(p, dictionary, model, frames[1:], groups)
     video_start = next(item[2] for item in probe.config.inputs if item[0] == "video")
     case = system_case(p, dictionary, model, frames, groups, reset_at=video_start + 500,
                        backpressure=0.1, seed=5)
-    dut = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=3))
+    # built with a J-row class matrix: were R back at its build value J, row J-1
+    # would give a likelihood where the loaded 2-row matrix has none
+    dut = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=3), model=_model(p, 9))
     assert_matches(case, run_case(case, dut, "amaranth"))
 
 
@@ -72,11 +75,7 @@ def test_core_in_verilog(camera, simulator):
               _windows((24, 40), 12, 6)[:6] + [[12, 0, 23, 39]]]
     case = system_case(p, default_dictionary(), _model(p, 3), frames, groups, idle=0.1,
                        backpressure=0.2, seed=6)
-    # Icarus runs a comb process only once an input changes; the async FIFO's
-    # Gray counters then start X: on Icarus the video comes on the core clock
-    video_clock = "sync" if simulator == "icarus" else "pixel"
-    dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20),
-                      video_clock=video_clock)
+    dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20))
     assert_matches(case, run_case(case, dut, simulator))
 
 
