@@ -65,16 +65,23 @@ def test_soft_reset_in_mid_frame(camera):
 @pytest.mark.parametrize("simulator", ["icarus",
                                        pytest.param("verilator", marks=pytest.mark.full)])
 def test_core_in_verilog(camera, simulator):
-    """The emitted core at K = 100: loads through the registers, two frames,
-    detection windows and bad requests, random memory timing."""
+    """The emitted core at K = 100: loads through the registers, a soft reset in
+    the middle of the first frame, then two good frames of different sizes
+    with a malformed one between them, detection windows and bad requests,
+    random idle, backpressure and memory timing."""
     from brfcore.model import default_dictionary
     p = CoreParams(max_width=40, max_height=32, max_quadrant=8, band_lines=20, mem_burst=8,
                    mem_pending=4, request_depth=32, num_classes=4)
-    frames = [camera[300:332, 100:140], camera[50:74, 60:100]]
+    frames = [camera[200:232, 300:340], camera[300:332, 100:140], (camera[:20, :28], 12),
+              camera[50:74, 60:100]]
     groups = [_windows((32, 40), 16, 8) + [[0, 0, 31, 9], [9, 9, 8, 8]],
+              [[0, 0, 3, 3], [2, 2, 9, 9]],            # the malformed frame: out of frame
               _windows((24, 40), 12, 6)[:6] + [[12, 0, 23, 39]]]
-    case = system_case(p, default_dictionary(), _model(p, 3), frames, groups, idle=0.1,
-                       backpressure=0.2, seed=6)
+    dictionary, model = default_dictionary(), _model(p, 3)
+    probe = system_case(p, dictionary, model, frames[1:], groups)
+    video_start = next(item[2] for item in probe.config.inputs if item[0] == "video")
+    case = system_case(p, dictionary, model, frames, groups, reset_at=video_start + 600,
+                       idle=0.1, backpressure=0.2, seed=6)
     dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=9, spread=7, gap=20))
     assert_matches(case, run_case(case, dut, simulator))
 
