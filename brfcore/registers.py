@@ -246,7 +246,8 @@ def _registers(p):
              ("VALUE", 0, 32, 0)),
         # -- status -------------------------------------------------------------
         _reg("STATUS", 0x050, Access.RO, "Core status",
-             ("BUSY", 0, 1, 0, "the datapath holds work"),
+             ("BUSY", 0, 1, 0, "a frame is being taken, or a request is taken and its "
+              "result not yet out"),
              ("IN_FRAME", 1, 1, 0, "a frame is being taken or flushed"),
              ("DICT_READY", 2, 1, 1, "a dictionary write or commit is taken without waiting"),
              ("CLASS_READY", 3, 1, 1, "a class matrix write is taken without waiting"),

@@ -24,7 +24,8 @@ next frame start (counted once as NO_SOF). Legal: everything CoreParams allows w
 pixel_bits >= 4 (the Avalon-ST Video type nibble).
 """
 
-from amaranth.hdl import ClockDomain, ClockSignal, Module, Mux, ResetInserter, ResetSignal, unsigned
+from amaranth.hdl import (ClockDomain, ClockSignal, Module, Mux, ResetInserter, ResetSignal,
+                          Signal, unsigned)
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -113,11 +114,16 @@ class Core(wiring.Component):
                      video.o.ready.eq(extract.i.ready & enable)]
         self._merge_requests(m, regions, csr)
         self._route_results(m, regions, csr)
+        taken = regions.i.valid & regions.i.ready
         done = regions.o.valid & regions.o.ready
+        in_flight = Signal(range(1 << 16))        # requests taken, their results not yet out
+        m.d.sync += in_flight.eq(in_flight + taken - done)
+        with m.If(csr.control.soft_reset):        # the datapath drops them all
+            m.d.sync += in_flight.eq(0)
         m.d.comb += [csr.status.busy.eq(extract.status.in_frame | regions.i.valid |
-                                        regions.o.valid),
+                                        (in_flight != 0)),
                      csr.status.request_error.eq(done & (regions.o.payload.tag.error != 0)),
-                     csr.status.request_level.eq(0)]
+                     csr.status.request_level.eq(regions.level)]
         return m
 
     def _merge_requests(self, m, regions, csr):

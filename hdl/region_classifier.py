@@ -53,6 +53,8 @@ class RegionClassifier(wiring.Component):
     o : Out(stream.Signature(region_result_layout(params, tag)))
     load : In(stream.Signature(class_load_layout(params)))
         Class matrix writes (Classifier).
+    level : Out(range(params.request_depth + 1))
+        Requests waiting in the pooler's request FIFO.
     mem : Out(avalon_master_signature(params))
         With store="band": the external memory.
 
@@ -74,6 +76,7 @@ class RegionClassifier(wiring.Component):
             "i": In(stream.Signature(region_request_layout(params, tag, store))),
             "o": Out(stream.Signature(region_result_layout(params, tag, store))),
             "load": In(stream.Signature(class_load_layout(params))),
+            "level": Out(range(params.request_depth + 1)),
         }
         if store == "band":
             members["mem"] = Out(avalon_master_signature(params))
@@ -90,6 +93,7 @@ class RegionClassifier(wiring.Component):
         result = pool.o.payload
         inner = result.tag.tag if self.store == "band" else result.tag
         m.d.comb += [
+            self.level.eq(pool.level),
             classify.i.valid.eq(pool.o.valid), pool.o.ready.eq(classify.i.ready),
             classify.i.payload.fv.eq(result.fv),
             classify.i.payload.want_fv.eq(inner.want_fv),

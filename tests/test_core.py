@@ -252,3 +252,56 @@ def test_requests_through_the_registers(camera):
         assert [r.tag for r in got[source]] == tags, f"{source}: results out of order or lost"
         for r in got[source]:
             assert r == expected[r.tag], f"{source} result {r.tag}"
+
+
+def test_busy_and_request_level(camera):
+    """STATUS.BUSY and REQUEST_LEVEL as a CPU sees them: requests pushed before
+    their frame wait in the request FIFO (its head until the rows it needs are
+    in: the level is N, the core busy), the frame comes, every result is popped, and then
+    the level is 0 and the core idle."""
+    from amaranth.hdl import Value
+    from amaranth.sim import Simulator
+    from brfcore.model.avalon_video import control_packet, video_packet
+    from brfcore.programs import classifier_program, dictionary_program
+    from brfcore.registers import RegisterMap
+    from brfcore.sim.cpu import RegisterCpu
+    from brfcore.sim.system import video_beat_layout
+    p, rmap = SMALL, RegisterMap(SMALL)
+    frame, n = camera[100:124, 200:232], 6
+    rects = _windows((24, 32), 12, 6)[:n]
+    bench = SystemBench(p, timing=MemoryTiming(latency=5))
+    seen = {}
+
+    async def cpu(ctx):
+        c = RegisterCpu(ctx, bench, idle=0.2, seed=4)
+        await c.run(dictionary_program(p, learned_dictionary(p)) +
+                    classifier_program(p, _model(p, 5)))
+        seen["idle"] = (await c.read_fields("STATUS"))["BUSY"]
+        for k, rect in enumerate(rects):
+            await c.push(rect, tag=k, last=k == n - 1)
+        await ctx.tick().repeat(50)                      # nothing comes: no frame yet
+        seen["waiting"] = ((await c.read_fields("STATUS"))["BUSY"],
+                           (await c.read_fields("REQUEST_LEVEL"))["VALUE"])
+        await c.write("CONTROL", rmap.encode("CONTROL", ENABLE=1))
+        layout, beats = video_beat_layout(p), control_packet(32, 24) + video_packet(frame)
+        for b in beats:
+            ctx.set(Value.cast(bench.video.payload), layout.const(
+                {"data": b.data, "sop": int(b.sop), "eop": int(b.eop)}).as_value().value)
+            ctx.set(bench.video.valid, 1)
+            await ctx.tick().until(bench.video.ready)
+        ctx.set(bench.video.valid, 0)
+        tags = []
+        while len(tags) < n:
+            result = await c.take_result()
+            if result is not None:
+                tags.append(result.tag)
+        seen["tags"] = tags
+        await ctx.tick().repeat(20)
+        seen["done"] = ((await c.read_fields("STATUS"))["BUSY"],
+                        (await c.read_fields("REQUEST_LEVEL"))["VALUE"])
+
+    sim = Simulator(bench)
+    sim.add_clock(1e-8)
+    sim.add_testbench(cpu)
+    sim.run()
+    assert seen == {"idle": 0, "waiting": (1, n), "tags": list(range(n)), "done": (0, 0)}
