@@ -148,6 +148,11 @@ class TrackerConfig:
     projection: str = "distance"
     estimate: str = "mean"
     train_every: int = 5
+    normalize: bool = False
+    first_weight: float = 1.0
+    train_min_detections: int = 0
+    background_at: str = "last"
+    history: int = 0
 
     def __post_init__(self):
         if self.units not in ("frame", "window"):
@@ -301,6 +306,7 @@ class TargetState:
     rejected: int = 0                    # trainings rejected so far
     trained: int = 0                     # trainings accepted so far
     memory: tuple = None                 # the first frame's samples (standardized), weights
+    recent: list = None                  # the last accepted trainings' samples (history)
 
     @property
     def centre(self):
@@ -469,13 +475,29 @@ class Tracker:
             coefs[j] = np.clip(np.round(w * scale), -c_hi - 1, c_hi)
             bias[j] = np.clip(np.round(b * scale), -b_hi - 1, b_hi)
             scales[j] = scale
+        self.classifier_bias = bias
         return QuantizedClassifier(coefs, bias, np.arange(rows)), scales
+
+    def _features(self, fvs):
+        """FVs as the SVM sees them (before standardization): as counted, or
+        scaled to unit length (normalize)."""
+        x = np.asarray(fvs, np.float64)
+        if self.config.normalize:
+            x = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1.0)
+        return x
 
     def _scores(self, j, target, result, rows):
         if self.scores == "host":
-            x = (result.fvs[rows].astype(np.float64) - target.mean) / target.std
+            x = (self._features(result.fvs[rows]) - target.mean) / target.std
             return x @ target.w + target.b
-        return result.likelihoods[rows, j] / self.classifier_scales[j]
+        scale = self.classifier_scales[j]
+        value = result.likelihoods[rows, j] / scale
+        if not self.config.normalize:
+            return value
+        # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
+        bias = self.classifier_bias[j] / scale
+        norm = np.maximum(np.linalg.norm(result.fvs[rows].astype(np.float64), axis=1), 1.0)
+        return (value - bias) / norm + bias
 
     # one frame ---------------------------------------------------------------------------------
     def _step(self, frame, first):
@@ -502,7 +524,8 @@ class Tracker:
                 self._train(target, plan, result.fvs[rows], (0.0, 0.0), first=True)
                 continue
             found = self._detect(j, target, plan, result, rows)
-            if found is not None and self.frame_index % self.config.train_every == 0:
+            if found is not None and self.frame_index % self.config.train_every == 0 \
+                    and target.detections >= self.config.train_min_detections:
                 self._train(target, plan, result.fvs[rows], found, first=False)
         return self.boxes
 
@@ -562,21 +585,37 @@ class Tracker:
         lo_c, hi_c = np.floor(fc.min()), np.ceil(fc.max())
         near = (plan.offsets[:, 0] >= lo_r) & (plan.offsets[:, 0] <= hi_r) & \
                (plan.offsets[:, 1] >= lo_c) & (plan.offsets[:, 1] <= hi_c)
-        neg = np.flatnonzero(plan.background & ~near)
+        background = plan.background
+        if c.background_at == "found" and not first:
+            # the background grid re-centred on the new position where its
+            # windows were requested, on the last position where they were not
+            sh = np.round(at).astype(int)
+            gr, gc = self._grid_offsets(target)[3]
+            background = np.zeros(len(plan.offsets), bool)
+            for a in gr:
+                for b in gc:
+                    n = index.get((a + sh[0], b + sh[1]), index.get((a, b)))
+                    if n is not None:
+                        background[n] = True
+        neg = np.flatnonzero(background & ~near)
         if not len(neg):
             return
-        x = np.concatenate([fvs[pos], fvs[neg]]).astype(np.float64)
+        x = self._features(np.concatenate([fvs[pos], fvs[neg]]))
         y = np.r_[np.ones(len(pos)), -np.ones(len(neg))]
         weights = np.r_[[share[n] for n in pos], np.ones(len(neg))]
         if first or target.w is None:
             target.mean, target.std = x.mean(axis=0), x.std(axis=0)
             target.std[target.std == 0] = 1.0
         xs = (x - target.mean) / target.std
+        current = (xs, y, weights)
         if first or target.w is None:
             target.memory = (xs, y, weights)
-        elif c.keep_first and target.memory is not None:
-            xs, y, weights = (np.concatenate([m, n]) for m, n in zip(target.memory,
-                                                                        (xs, y, weights)))
+            target.recent = []
+        else:
+            sets = [(m[0], m[1], m[2] * c.first_weight)] if c.keep_first and \
+                (m := target.memory) is not None else []
+            sets += list(target.recent) + [current]
+            xs, y, weights = (np.concatenate(parts) for parts in zip(*sets))
         w, b = fit_svm(xs, y, target.w, target.b,
                        iterations=c.first_iterations if first else c.iterations,
                        regularization=c.regularization, sample_weight=weights,
@@ -586,6 +625,8 @@ class Tracker:
             return
         target.w, target.b = w, b
         target.trained += 1
+        if not first and c.history:
+            target.recent = (target.recent + [current])[-c.history:]
 
     # public ------------------------------------------------------------------------------------
     @property
