@@ -49,6 +49,39 @@ labels known to be right; without them the hyperplane followed occlusions,
 e.g. on faceocc); the 10 iterations start from the current hyperplane.
 Regularization (not in the paper): 0.01 on standardized FVs.
 
+Why it lost targets, and the two choices that fixed most of it (issue 6).
+Per-frame centre errors of the five MILTrack sequences showed two failures.
+(1) Drift, not detection: david, sylv and dollar went off by 15-25 pixels
+after some frame (david after ~110, sylv after ~530) and never came back.
+Trained at the TRUE position on the annotated frames (an oracle run, for
+diagnosis only) the same detector follows david with a 6.6-pixel mean error
+(precision 0.99): the positives placed at the tracker's own estimate (about
+a grid pixel off each time) are what moves the hyperplane off the target.
+(2) Lost for good: on tiger1 the score of the target fell below min_score by
+frame 4-5 (the whole frame's scores dropped with the blur: the 99th
+percentile from -0.65 to -1.4), so no frame was found, none trained, and the
+box stayed while the tiger left (precision 0.17). Choices (not in the paper):
+    normalize  the FV as a unit vector (L2) before standardization: a window's
+               score is (likelihood - B) / |FV| + B with B the row's bias (the
+               core still takes the dot product; the host divides by the FV's
+               length, which it fetches for training anyway). The SVM sees the
+               pattern of the fields' counts, not their overall level: tiger1
+               0.17 -> 0.89 alone.
+    history    4: each training's samples are the first frame's, the last 4
+               accepted trainings' and the current frame's (about 20 frames of
+               labels): one off estimate is a fifth of the positives, not a
+               half, and the hyperplane still follows appearance changes.
+Measured (precision at 20 px, model backend; david / sylv (first 700 frames)
+/ tiger1): the old defaults 0.71 / 0.87 / 0.17; history 4 alone 0.30 / 0.99
+/ 0.93; normalize alone 0.28 / - / 0.89; both 1.0 / 0.99 / 0.93, and on full
+sequences dollar 1.0, faceocc 0.97, sylv 0.86. Tried and dropped (same
+subset): train_every 10 or 20 (david 0.16 / 0.04: it needs the updates),
+first_weight 3 (david 0.53), background grid re-centred on the new position
+(background_at="found": david 0.04 with normalize), estimate "weighted" or
+"peak" (under the oracle david's error 12.6 / 12.4 pixels against the mean's
+5.5). Honest caveat: the outcome is still sensitive, one bad frame can decide
+a sequence: history 8 gave sylv 0.44 and tiger1 0.39 (history 3: see below).
+
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
 background shifts) is resampled by sx = 16 / w, sy = 16 / h (anti-aliased), so
@@ -129,6 +162,16 @@ class TrackerConfig:
                       pixels (the paper's "average pixels location"), "weighted"
                       by score - min_score, or the "peak" window's
     train_every       train on every n-th frame only (the paper: "periodically")
+    normalize         FVs scaled to unit length (L2) before standardization: the
+                      SVM and the detection see the FV's direction, not its
+                      overall activity (the core's dot product, divided by |FV|)
+    history           samples of the last `history` accepted trainings kept and
+                      trained on with the current frame's (and the first's)
+    first_weight      weight of the first frame's samples against the others
+    train_min_detections  train only when the kept cluster has this many target pixels
+    background_at     "last": background grid around the last position (as the
+                      requests are planned); "found": re-centred on the new one
+                      where its windows were requested
     """
     window: int = 16
     target_shift: int = 2
@@ -148,11 +191,11 @@ class TrackerConfig:
     projection: str = "distance"
     estimate: str = "mean"
     train_every: int = 5
-    normalize: bool = False
+    normalize: bool = True
+    history: int = 4
     first_weight: float = 1.0
     train_min_detections: int = 0
     background_at: str = "last"
-    history: int = 0
 
     def __post_init__(self):
         if self.units not in ("frame", "window"):
@@ -163,6 +206,14 @@ class TrackerConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
+        for name in ("history", "train_min_detections"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 0")
+        if not self.first_weight >= 0:
+            raise ValueError(f"first_weight = {self.first_weight} is out of range: allowed >= 0")
+        if self.background_at not in ("last", "found"):
+            raise ValueError(f"background_at = {self.background_at!r}: allowed 'last' or 'found'")
         if self.window % 2:
             raise ValueError(f"window = {self.window} must be even (four equal quadrants)")
         if not isinstance(self.target_shift, int) or self.target_shift < 0:
