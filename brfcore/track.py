@@ -80,7 +80,15 @@ first_weight 3 (david 0.53), background grid re-centred on the new position
 (background_at="found": david 0.04 with normalize), estimate "weighted" or
 "peak" (under the oracle david's error 12.6 / 12.4 pixels against the mean's
 5.5). Honest caveat: the outcome is still sensitive, one bad frame can decide
-a sequence: history 8 gave sylv 0.44 and tiger1 0.39 (history 3: see below).
+a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3 sylv 0.84
+and tiger1 0.52 (both with normalize, full sequences).
+Full bench with these defaults (`brfcore bench tracking`, model backend, all
+frames; precision at 20 px / mean centre error in pixels): david 1.0 / 7.3,
+dollar 1.0 / 9.1, faceocc 0.97 / 8.4, sylv 0.86 / 11.4, tiger1 0.93 / 7.7,
+mean 0.952 / 8.8 (11.4 fps in Python); the paper's "Proposed" mean 0.91;
+OpenCV CSRT 0.962 / 7.0, MIL 0.75, published MILTrack 0.67 in the same run.
+sylv is the one left behind (drifts 15-20 pixels from about frame 440, the
+toy turning and changing scale, which the fixed-size box does not follow).
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
