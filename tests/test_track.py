@@ -260,3 +260,33 @@ def test_simulated_core_gives_the_model_boxes(one_target):
     (bm, wm, sm, nm), (ba, wa, sa, na) = runs["model"], runs["amaranth"]
     assert np.array_equal(bm, ba) and np.array_equal(wm, wa)
     assert sm == sa and sm[0] <= 32 and sm[1] <= 32 and nm == na > 20
+
+
+def test_normalized_scores_agree_on_core_and_host(one_target):
+    """normalize (the default): a window's score from the core is its
+    likelihood less the row's bias, over the FV's length, plus the bias: the
+    host's floating-point score of the unit FV, to the quantization. history
+    keeps the samples of the last `history` accepted trainings only."""
+    clip, truth = one_target
+    tracker = Tracker(truth[0], config=TrackerConfig(train_every=1, history=2))
+    tracker.start(clip[0])
+    captured = {}
+    detect = tracker._detect
+
+    def spy(j, target, plan, result, rows):           # before this frame's training
+        captured["core"] = tracker._scores(j, target, result, rows)
+        tracker.scores = "host"
+        captured["host"] = tracker._scores(j, target, result, rows)
+        tracker.scores = "core"
+        return detect(j, target, plan, result, rows)
+    tracker._detect = spy
+    tracker.update(clip[1])
+    core, host = captured["core"], captured["host"]
+    assert np.abs(core - host).max() < 0.02 * np.abs(host).max()
+    assert np.corrcoef(core, host)[0, 1] > 0.999
+    for f in clip[2:6]:
+        tracker.update(f)
+    t = tracker.targets[0]
+    assert t.trained >= 4 and len(t.recent) == 2
+    with pytest.raises(ValueError, match="history"):
+        TrackerConfig(history=-1)
