@@ -89,6 +89,9 @@ mean 0.952 / 8.8 (11.4 fps in Python); the paper's "Proposed" mean 0.91;
 OpenCV CSRT 0.962 / 7.0, MIL 0.75, published MILTrack 0.67 in the same run.
 sylv is the one left behind (drifts 15-20 pixels from about frame 440, the
 toy turning and changing scale, which the fixed-size box does not follow).
+Tried on sylv with normalize and history 4, all worse: regularization 0.1
+(0.64), the background grid re-centred on the new position (0.66),
+train_every 3 (0.49).
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
