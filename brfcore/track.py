@@ -49,6 +49,50 @@ labels known to be right; without them the hyperplane followed occlusions,
 e.g. on faceocc); the 10 iterations start from the current hyperplane.
 Regularization (not in the paper): 0.01 on standardized FVs.
 
+Why it lost targets, and the two choices that fixed most of it (issue 6).
+Per-frame centre errors of the five MILTrack sequences showed two failures.
+(1) Drift, not detection: david, sylv and dollar went off by 15-25 pixels
+after some frame (david after ~110, sylv after ~530) and never came back.
+Trained at the TRUE position on the annotated frames (an oracle run, for
+diagnosis only) the same detector follows david with a 6.6-pixel mean error
+(precision 0.99): the positives placed at the tracker's own estimate (about
+a grid pixel off each time) are what moves the hyperplane off the target.
+(2) Lost for good: on tiger1 the score of the target fell below min_score by
+frame 4-5 (the whole frame's scores dropped with the blur: the 99th
+percentile from -0.65 to -1.4), so no frame was found, none trained, and the
+box stayed while the tiger left (precision 0.17). Choices (not in the paper):
+    normalize  the FV as a unit vector (L2) before standardization: a window's
+               score is (likelihood - B) / |FV| + B with B the row's bias (the
+               core still takes the dot product; the host divides by the FV's
+               length, which it fetches for training anyway). The SVM sees the
+               pattern of the fields' counts, not their overall level: tiger1
+               0.17 -> 0.89 alone.
+    history    4: each training's samples are the first frame's, the last 4
+               accepted trainings' and the current frame's (about 20 frames of
+               labels): one off estimate is a fifth of the positives, not a
+               half, and the hyperplane still follows appearance changes.
+Measured (precision at 20 px, model backend; david / sylv (first 700 frames)
+/ tiger1): the old defaults 0.71 / 0.87 / 0.17; history 4 alone 0.30 / 0.99
+/ 0.93; normalize alone 0.28 / - / 0.89; both 1.0 / 0.99 / 0.93, and on full
+sequences dollar 1.0, faceocc 0.97, sylv 0.86. Tried and dropped (same
+subset): train_every 10 or 20 (david 0.16 / 0.04: it needs the updates),
+first_weight 3 (david 0.53), background grid re-centred on the new position
+(background_at="found": david 0.04 with normalize), estimate "weighted" or
+"peak" (under the oracle david's error 12.6 / 12.4 pixels against the mean's
+5.5). Honest caveat: the outcome is still sensitive, one bad frame can decide
+a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3 sylv 0.84
+and tiger1 0.52 (both with normalize, full sequences).
+Full bench with these defaults (`brfcore bench tracking`, model backend, all
+frames; precision at 20 px / mean centre error in pixels): david 1.0 / 7.3,
+dollar 1.0 / 9.1, faceocc 0.97 / 8.4, sylv 0.86 / 11.4, tiger1 0.93 / 7.7,
+mean 0.952 / 8.8 (11.4 fps in Python); the paper's "Proposed" mean 0.91;
+OpenCV CSRT 0.962 / 7.0, MIL 0.75, published MILTrack 0.67 in the same run.
+sylv is the one left behind (drifts 15-20 pixels from about frame 440, the
+toy turning and changing scale, which the fixed-size box does not follow).
+Tried on sylv with normalize and history 4, all worse: regularization 0.1
+(0.64), the background grid re-centred on the new position (0.66),
+train_every 3 (0.49).
+
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
 background shifts) is resampled by sx = 16 / w, sy = 16 / h (anti-aliased), so
@@ -129,6 +173,16 @@ class TrackerConfig:
                       pixels (the paper's "average pixels location"), "weighted"
                       by score - min_score, or the "peak" window's
     train_every       train on every n-th frame only (the paper: "periodically")
+    normalize         FVs scaled to unit length (L2) before standardization: the
+                      SVM and the detection see the FV's direction, not its
+                      overall activity (the core's dot product, divided by |FV|)
+    history           samples of the last `history` accepted trainings kept and
+                      trained on with the current frame's (and the first's)
+    first_weight      weight of the first frame's samples against the others
+    train_min_detections  train only when the kept cluster has this many target pixels
+    background_at     "last": background grid around the last position (as the
+                      requests are planned); "found": re-centred on the new one
+                      where its windows were requested
     """
     window: int = 16
     target_shift: int = 2
@@ -148,6 +202,11 @@ class TrackerConfig:
     projection: str = "distance"
     estimate: str = "mean"
     train_every: int = 5
+    normalize: bool = True
+    history: int = 4
+    first_weight: float = 1.0
+    train_min_detections: int = 0
+    background_at: str = "last"
 
     def __post_init__(self):
         if self.units not in ("frame", "window"):
@@ -158,6 +217,14 @@ class TrackerConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
+        for name in ("history", "train_min_detections"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 0")
+        if not self.first_weight >= 0:
+            raise ValueError(f"first_weight = {self.first_weight} is out of range: allowed >= 0")
+        if self.background_at not in ("last", "found"):
+            raise ValueError(f"background_at = {self.background_at!r}: allowed 'last' or 'found'")
         if self.window % 2:
             raise ValueError(f"window = {self.window} must be even (four equal quadrants)")
         if not isinstance(self.target_shift, int) or self.target_shift < 0:
@@ -301,6 +368,7 @@ class TargetState:
     rejected: int = 0                    # trainings rejected so far
     trained: int = 0                     # trainings accepted so far
     memory: tuple = None                 # the first frame's samples (standardized), weights
+    recent: list = None                  # the last accepted trainings' samples (history)
 
     @property
     def centre(self):
@@ -469,13 +537,29 @@ class Tracker:
             coefs[j] = np.clip(np.round(w * scale), -c_hi - 1, c_hi)
             bias[j] = np.clip(np.round(b * scale), -b_hi - 1, b_hi)
             scales[j] = scale
+        self.classifier_bias = bias
         return QuantizedClassifier(coefs, bias, np.arange(rows)), scales
+
+    def _features(self, fvs):
+        """FVs as the SVM sees them (before standardization): as counted, or
+        scaled to unit length (normalize)."""
+        x = np.asarray(fvs, np.float64)
+        if self.config.normalize:
+            x = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1.0)
+        return x
 
     def _scores(self, j, target, result, rows):
         if self.scores == "host":
-            x = (result.fvs[rows].astype(np.float64) - target.mean) / target.std
+            x = (self._features(result.fvs[rows]) - target.mean) / target.std
             return x @ target.w + target.b
-        return result.likelihoods[rows, j] / self.classifier_scales[j]
+        scale = self.classifier_scales[j]
+        value = result.likelihoods[rows, j] / scale
+        if not self.config.normalize:
+            return value
+        # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
+        bias = self.classifier_bias[j] / scale
+        norm = np.maximum(np.linalg.norm(result.fvs[rows].astype(np.float64), axis=1), 1.0)
+        return (value - bias) / norm + bias
 
     # one frame ---------------------------------------------------------------------------------
     def _step(self, frame, first):
@@ -502,7 +586,8 @@ class Tracker:
                 self._train(target, plan, result.fvs[rows], (0.0, 0.0), first=True)
                 continue
             found = self._detect(j, target, plan, result, rows)
-            if found is not None and self.frame_index % self.config.train_every == 0:
+            if found is not None and self.frame_index % self.config.train_every == 0 \
+                    and target.detections >= self.config.train_min_detections:
                 self._train(target, plan, result.fvs[rows], found, first=False)
         return self.boxes
 
@@ -562,21 +647,37 @@ class Tracker:
         lo_c, hi_c = np.floor(fc.min()), np.ceil(fc.max())
         near = (plan.offsets[:, 0] >= lo_r) & (plan.offsets[:, 0] <= hi_r) & \
                (plan.offsets[:, 1] >= lo_c) & (plan.offsets[:, 1] <= hi_c)
-        neg = np.flatnonzero(plan.background & ~near)
+        background = plan.background
+        if c.background_at == "found" and not first:
+            # the background grid re-centred on the new position where its
+            # windows were requested, on the last position where they were not
+            sh = np.round(at).astype(int)
+            gr, gc = self._grid_offsets(target)[3]
+            background = np.zeros(len(plan.offsets), bool)
+            for a in gr:
+                for b in gc:
+                    n = index.get((a + sh[0], b + sh[1]), index.get((a, b)))
+                    if n is not None:
+                        background[n] = True
+        neg = np.flatnonzero(background & ~near)
         if not len(neg):
             return
-        x = np.concatenate([fvs[pos], fvs[neg]]).astype(np.float64)
+        x = self._features(np.concatenate([fvs[pos], fvs[neg]]))
         y = np.r_[np.ones(len(pos)), -np.ones(len(neg))]
         weights = np.r_[[share[n] for n in pos], np.ones(len(neg))]
         if first or target.w is None:
             target.mean, target.std = x.mean(axis=0), x.std(axis=0)
             target.std[target.std == 0] = 1.0
         xs = (x - target.mean) / target.std
+        current = (xs, y, weights)
         if first or target.w is None:
             target.memory = (xs, y, weights)
-        elif c.keep_first and target.memory is not None:
-            xs, y, weights = (np.concatenate([m, n]) for m, n in zip(target.memory,
-                                                                        (xs, y, weights)))
+            target.recent = []
+        else:
+            sets = [(m[0], m[1], m[2] * c.first_weight)] if c.keep_first and \
+                (m := target.memory) is not None else []
+            sets += list(target.recent) + [current]
+            xs, y, weights = (np.concatenate(parts) for parts in zip(*sets))
         w, b = fit_svm(xs, y, target.w, target.b,
                        iterations=c.first_iterations if first else c.iterations,
                        regularization=c.regularization, sample_weight=weights,
@@ -586,6 +687,8 @@ class Tracker:
             return
         target.w, target.b = w, b
         target.trained += 1
+        if not first and c.history:
+            target.recent = (target.recent + [current])[-c.history:]
 
     # public ------------------------------------------------------------------------------------
     @property
