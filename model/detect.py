@@ -52,7 +52,7 @@ from ..params import CoreParams
 from .classify import QuantizedClassifier, train_classifier
 from .dictionary import Dictionary
 from .extract import ActivationTable, extract_pfv
-from .fileformat import read_document
+from .fileformat import JsonFile, read_document
 from .pool import pool_features
 
 __all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "sliding_windows",
@@ -85,7 +85,7 @@ def sliding_windows(shape, window, step):
 
 # -- the detector ------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class Detector:
+class Detector(JsonFile):
     """A dictionary, a two-row class matrix (row 1 = object) and the search plan.
 
     Parameters
@@ -212,15 +212,6 @@ class Detector:
                        meta=doc.get("meta", {}))
         except (KeyError, TypeError) as e:
             raise ValueError(f"corrupt detector file: {type(e).__name__}: {e}") from None
-
-    def save(self, path):
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(self.to_json() + "\n")
-
-    @classmethod
-    def load(cls, path):
-        with open(path, "rb") as f:
-            return cls.from_json(f.read())
 
 
 def default_detector():

@@ -17,7 +17,7 @@ from importlib import resources
 
 import numpy as np
 
-from .fileformat import read_document
+from .fileformat import JsonFile, read_document
 
 __all__ = ["Dictionary", "DictionaryError", "default_dictionary"]
 
@@ -30,7 +30,7 @@ class DictionaryError(ValueError):
 
 
 @dataclass(frozen=True)
-class Dictionary:
+class Dictionary(JsonFile):
     """K binary receptive fields of W x W bits, as T-bit integers (uint64)."""
 
     patch_size: int
@@ -105,15 +105,6 @@ class Dictionary:
         if any(f < 0 or f >= 1 << 64 for f in fields_):
             raise DictionaryError("corrupt dictionary file: a field is out of range")
         return cls(w, np.array(fields_, dtype=np.uint64), doc.get("meta", {}))
-
-    def save(self, path):
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(self.to_json() + "\n")
-
-    @classmethod
-    def load(cls, path):
-        with open(path, "rb") as f:
-            return cls.from_json(f.read())
 
 
 def default_dictionary():

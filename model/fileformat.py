@@ -2,7 +2,7 @@
 
 import json
 
-__all__ = ["read_document"]
+__all__ = ["read_document", "JsonFile"]
 
 
 def read_document(text, fmt, version, what, error=ValueError):
@@ -18,3 +18,16 @@ def read_document(text, fmt, version, what, error=ValueError):
         raise error(f"{what} version {doc.get('version')!r} is not supported: "
                     f"allowed {version}")
     return doc
+
+
+class JsonFile:
+    """save(path) and load(path) for a class with to_json() and from_json(text)."""
+
+    def save(self, path):
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(self.to_json() + "\n")
+
+    @classmethod
+    def load(cls, path):
+        with open(path, "rb") as f:
+            return cls.from_json(f.read())
