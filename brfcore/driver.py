@@ -339,7 +339,7 @@ class HardwareRun:
         from .registers import RegisterMap
         from .sim.cases import Case
         from .sim.engine import BenchConfig
-        from .sim.system import csr_layout
+        from .sim.system import csr_layout, video_beats
         self.params, self.classifier = params, classifier
         self.rmap, self._access = RegisterMap(params), csr_layout(params)
         self.frames = []
@@ -354,7 +354,7 @@ class HardwareRun:
         inputs = [self._write(a, w) for a, w in setup] + [self._read("ID_MAGIC")]
         start = 2 * len(setup) + 100                    # video and requests after the loads
         for frame in frames:
-            inputs += [("video", w, start) for w in self._video(frame)]
+            inputs += [("video", w, start) for w in video_beats(params, frame)]
         self.requests = self._requests()
         inputs += [("requests", word, start) for word, _, _ in self.requests]
         inputs += [self._read(name, "results") for name in STATUS_REGISTERS]
@@ -375,14 +375,6 @@ class HardwareRun:
         item = ("csr", self._access.const({"address": self.rmap.offset(name) // 4})
                 .as_value().value)
         return item + ((f"after:{after}",) if after else ())
-
-    def _video(self, frame):
-        from .model.avalon_video import control_packet, video_packet
-        from .sim.system import video_beat_layout
-        layout = video_beat_layout(self.params)
-        beats = control_packet(frame.shape[1], frame.shape[0]) + video_packet(frame)
-        return [layout.const({"data": b.data, "sop": int(b.sop), "eop": int(b.eop)})
-                .as_value().value for b in beats]
 
     def _requests(self):
         """[(request word, tag, want_fv)] in the order the core takes them."""

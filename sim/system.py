@@ -20,7 +20,7 @@ from ..registers import RegisterMap
 from .engine import BenchConfig
 from .memory_model import AvalonMemoryModel, MemoryTiming
 
-__all__ = ["SystemBench", "system_case", "video_beat_layout", "csr_layout"]
+__all__ = ["SystemBench", "system_case", "video_beats", "video_beat_layout", "csr_layout"]
 
 
 def video_beat_layout(params):
@@ -81,7 +81,7 @@ class SystemBench(wiring.Component):
         return m
 
 
-def _beats(params, frame, *, cut=None):
+def video_beats(params, frame, *, cut=None):
     """The Avalon-ST Video packets of a frame: control, then video (cut short
     after `cut` pixels: a malformed frame)."""
     beats = control_packet(frame.shape[1], frame.shape[0]) + video_packet(frame)
@@ -136,7 +136,7 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
         if reset_at < start + 50:
             raise ValueError(f"reset_at = {reset_at} is out of range: allowed from "
                              f"{start + 50} (after the loads and the frame's start)")
-        inputs += [("video", w, start) for w in _beats(params, frames[0])]
+        inputs += [("video", w, start) for w in video_beats(params, frames[0])]
         inputs.append(write(rmap.offset("COMMAND"), rmap.encode("COMMAND", SOFT_RESET=1))
                       + (reset_at,))
         frames, start, errors = frames[1:], reset_at + 200, 1
@@ -144,7 +144,7 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
     good = []
     for frame in frames:
         image, cut = frame if isinstance(frame, tuple) else (frame, None)
-        inputs += [("video", w, start) for w in _beats(params, image, cut=cut)]
+        inputs += [("video", w, start) for w in video_beats(params, image, cut=cut)]
         if cut is None:
             good.append(extract_pfv(image, dictionary, params))
         elif cut < image.shape[1]:

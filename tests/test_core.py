@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from amaranth.hdl import Value
 
 from brfcore import CoreParams
 from brfcore.model import QuantizedClassifier
@@ -26,6 +27,16 @@ def _model(params, seed, rows=None):
 
 def _windows(shape, side, step):
     return sliding_windows(shape, side, step).tolist()
+
+
+async def _put(ctx, port, word, *, idle=0.0, rng=None):
+    """One transfer on a stream the testbench drives, after random idle cycles."""
+    while idle and rng.random() < idle:
+        await ctx.tick()
+    ctx.set(Value.cast(port.payload), word)
+    ctx.set(port.valid, 1)
+    await ctx.tick().until(port.ready)
+    ctx.set(port.valid, 0)
 
 
 def test_frames_through_the_core(camera):
@@ -120,17 +131,15 @@ def test_requests_through_the_registers(camera):
     RESULT_POP), group 2 from both at once, its `last` from the sink once the
     CPU's part is taken; each result goes back where its request came from,
     in order, and equals the model's; random idle, backpressure, memory timing."""
-    from amaranth.hdl import Value
     from amaranth.lib import data
     from amaranth.sim import Simulator
     from brfcore.hdl.core import core_request_layout, core_result_layout
     from brfcore.model import extract_pfv
-    from brfcore.model.avalon_video import control_packet, video_packet
     from brfcore.model.store import group_results
     from brfcore.programs import classifier_program, dictionary_program
     from brfcore.registers import RegisterMap
     from brfcore.sim.cpu import CpuResult, RegisterCpu
-    from brfcore.sim.system import video_beat_layout
+    from brfcore.sim.system import video_beats
     from conftest import random_rects
     p, rmap = SMALL, RegisterMap(SMALL)
     frames = [camera[100:124, 200:232], camera[300:320, 50:78], camera[200:224, 100:132]]
@@ -143,22 +152,22 @@ def test_requests_through_the_registers(camera):
          [("sink", r) for r in _windows((24, 32), 12, 8) + bad[2:]] + [("sink", [16, 20, 23, 31])]
     groups = [g0, g1, g2]
     volumes = [extract_pfv(f, dictionary, p) for f in frames]
+    answers = group_results(volumes, [[r for _, r in grp] for grp in groups], p)
+    bad_requests = sum(int((codes != 0).sum()) for _, codes in answers)
     expected, plan, tag = {}, {"sink": [], "cpu": []}, 0
-    for g, (fvs, codes) in enumerate(group_results(volumes, [[r for _, r in grp] for grp in groups],
-                                                   p)):
+    for g, (fvs, codes) in enumerate(answers):
         cl, labels = model.likelihoods(fvs), model.labels(fvs)
         for k, (source, rect) in enumerate(groups[g]):
             last, want = int(k == len(groups[g]) - 1), tag % 3 != 0
             expected[tag] = CpuResult(tag, last, int(want), int(codes[k]), int(labels[k]),
-                                      tuple(int(v) for v in cl[k]), tuple(int(v) for v in fvs[k]) if want else ())
+                                      tuple(int(v) for v in cl[k]),
+                                      tuple(int(v) for v in fvs[k]) if want else ())
             plan[source].append((g, rect, tag, want, last))
             tag += 1
-    bad_requests = sum(int((c != 0).sum()) for _, c in group_results(volumes, [
-        [r for _, r in grp] for grp in groups], p))
 
     bench = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=7, gap=10))
     flags, got = set(), {"sink": [], "cpu": []}
-    beat, req, res = video_beat_layout(p), core_request_layout(p), core_result_layout(p)
+    req, res = core_request_layout(p), core_result_layout(p)
     sim_rng = np.random.default_rng(9)
     limit = 400_000
 
@@ -169,30 +178,21 @@ def test_requests_through_the_registers(camera):
             await ctx.tick()
         raise AssertionError(f"{flag} never came")
 
-    async def put(ctx, port, word, idle):
-        while sim_rng.random() < idle:
-            await ctx.tick()
-        ctx.set(Value.cast(port.payload), word)
-        ctx.set(port.valid, 1)
-        await ctx.tick().until(port.ready)
-        ctx.set(port.valid, 0)
-
     async def video(ctx):
         await until(ctx, "loaded")
         for frame in frames:
-            for b in control_packet(frame.shape[1], frame.shape[0]) + video_packet(frame):
-                await put(ctx, bench.video, beat.const(
-                    {"data": b.data, "sop": int(b.sop), "eop": int(b.eop)}).as_value().value, 0.1)
+            for word in video_beats(p, frame):
+                await _put(ctx, bench.video, word, idle=0.1, rng=sim_rng)
 
     async def sink_requests(ctx):
         await until(ctx, "loaded")
         for g, rect, tag, want, last in plan["sink"]:
             # group 2 only after the CPU's group 1 is taken; its last after the CPU's part
             await until(ctx, "loaded" if g == 0 else "cpu taken 2" if last else "cpu taken 1")
-            await put(ctx, bench.requests, req.const({
+            await _put(ctx, bench.requests, req.const({
                 "r0": rect[0], "c0": rect[1], "r1": rect[2], "c1": rect[3],
                 "tag": {"tag": {"want_fv": int(want), "tag": tag}, "last": last}})
-                .as_value().value, 0.2)
+                .as_value().value, idle=0.2, rng=sim_rng)
             if last:
                 flags.add(f"sink taken {g}")
 
@@ -257,15 +257,13 @@ def test_requests_through_the_registers(camera):
 def test_busy_and_request_level(camera):
     """STATUS.BUSY and REQUEST_LEVEL as a CPU sees them: requests pushed before
     their frame wait in the request FIFO (its head until the rows it needs are
-    in: the level is N, the core busy), the frame comes, every result is popped, and then
-    the level is 0 and the core idle."""
-    from amaranth.hdl import Value
+    in: the level is N, the core busy), the frame comes, every result is
+    popped, and then the level is 0 and the core idle."""
     from amaranth.sim import Simulator
-    from brfcore.model.avalon_video import control_packet, video_packet
     from brfcore.programs import classifier_program, dictionary_program
     from brfcore.registers import RegisterMap
     from brfcore.sim.cpu import RegisterCpu
-    from brfcore.sim.system import video_beat_layout
+    from brfcore.sim.system import video_beats
     p, rmap = SMALL, RegisterMap(SMALL)
     frame, n = camera[100:124, 200:232], 6
     rects = _windows((24, 32), 12, 6)[:n]
@@ -283,13 +281,8 @@ def test_busy_and_request_level(camera):
         seen["waiting"] = ((await c.read_fields("STATUS"))["BUSY"],
                            (await c.read_fields("REQUEST_LEVEL"))["VALUE"])
         await c.write("CONTROL", rmap.encode("CONTROL", ENABLE=1))
-        layout, beats = video_beat_layout(p), control_packet(32, 24) + video_packet(frame)
-        for b in beats:
-            ctx.set(Value.cast(bench.video.payload), layout.const(
-                {"data": b.data, "sop": int(b.sop), "eop": int(b.eop)}).as_value().value)
-            ctx.set(bench.video.valid, 1)
-            await ctx.tick().until(bench.video.ready)
-        ctx.set(bench.video.valid, 0)
+        for word in video_beats(p, frame):
+            await _put(ctx, bench.video, word)
         tags = []
         while len(tags) < n:
             result = await c.take_result()
