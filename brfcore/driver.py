@@ -29,7 +29,7 @@ import numpy as np
 
 from .model import Dictionary, QuantizedClassifier, extract_pfv
 from .model.binarize import check_frame
-from .model.pool import RequestError, check_requests
+from .model.pool import RequestError, check_requests, fits_request_fields
 from .model.store import group_results
 from .params import CoreParams
 
@@ -313,13 +313,6 @@ class SimulatedCore(CoreDriver):
                                    f"{self.stats.stream_violations}")
 
 
-def _fits(rects, params):
-    """Which requests the request fields (row_bits, col_bits unsigned) can carry."""
-    rows, cols = rects[:, [0, 2]], rects[:, [1, 3]]
-    return ((rows >= 0) & (rows < 1 << params.row_bits)).all(axis=1) & \
-           ((cols >= 0) & (cols < 1 << params.col_bits)).all(axis=1)
-
-
 @dataclass
 class _FramePlan:
     shape: tuple
@@ -344,7 +337,7 @@ class HardwareRun:
         self.rmap, self._access = RegisterMap(params), csr_layout(params)
         self.frames = []
         for n, (frame, rects, want) in enumerate(zip(frames, groups, wants)):
-            sent = np.flatnonzero(_fits(rects, params))
+            sent = np.flatnonzero(fits_request_fields(rects, params))
             last = n == len(frames) - 1
             self.frames.append(_FramePlan(frame.shape, rects, want, sent,
                                           int(last or len(sent) == 0)))

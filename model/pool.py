@@ -12,7 +12,7 @@ import numpy as np
 
 from .extract import unpack_pfv
 
-__all__ = ["RequestError", "check_requests", "IntegralVolume", "pool_features", "quadrants"]
+__all__ = ["RequestError", "check_requests", "fits_request_fields", "IntegralVolume", "pool_features", "quadrants"]
 
 
 class RequestError(enum.IntEnum):
@@ -29,6 +29,15 @@ def _as_rects(rects):
         raise TypeError(f"rectangles must be integers, not {rects.dtype}")
     rects = rects.astype(np.int64).reshape(-1, 4) if rects.size else np.zeros((0, 4), np.int64)
     return rects
+
+
+def fits_request_fields(rects, params):
+    """Which of the (N, 4) requests the request fields (row_bits, col_bits
+    unsigned) can carry."""
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    rows, cols = rects[:, [0, 2]], rects[:, [1, 3]]
+    return ((rows >= 0) & (rows < 1 << params.row_bits)).all(axis=1) & \
+           ((cols >= 0) & (cols < 1 << params.col_bits)).all(axis=1)
 
 
 def check_requests(rects, frame_shape, params):

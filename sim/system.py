@@ -113,6 +113,7 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
     extract_pfv -> model.store.group_results -> model.likelihoods / labels.
     """
     from ..model import extract_pfv
+    from ..model.pool import fits_request_fields
     from ..model.store import group_results
     from ..programs import classifier_program, dictionary_program
     from .cases import Case
@@ -158,12 +159,11 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
 
     req, res = core_request_layout(params), core_result_layout(params)
     for rects in groups:           # what the request fields cannot carry, the driver answers
-        for rect in np.asarray(rects, np.int64).reshape(-1, 4).tolist():
-            if not (0 <= min(rect) and max(rect[0], rect[2]) >> params.row_bits == 0
-                    and max(rect[1], rect[3]) >> params.col_bits == 0):
-                raise ValueError(f"request {rect} is out of range: allowed rows "
-                                 f"0..{(1 << params.row_bits) - 1}, columns "
-                                 f"0..{(1 << params.col_bits) - 1} (the request fields)")
+        rects = np.asarray(rects, np.int64).reshape(-1, 4)
+        for rect in rects[~fits_request_fields(rects, params)].tolist():
+            raise ValueError(f"request {rect} is out of range: allowed rows "
+                             f"0..{(1 << params.row_bits) - 1}, columns "
+                             f"0..{(1 << params.col_bits) - 1} (the request fields)")
     expected, tag = [], 0
     rows = len(model.bias)
     for g, ((fvs, codes), rects) in enumerate(zip(group_results(good, groups, params), groups)):
