@@ -229,7 +229,7 @@ def resources_markdown(doc):
             "|---|---|---|---|---|---|---|"]
     for name, b in [*doc["blocks"].items(), ("**total**", doc["total"])]:
         rows.append(f"| {name} | {b['luts']:,} | {b['ffs']:,} | {b['m10k']:,} | "
-                    f"{b['ram_bits']:,} | {b['dsp']} | {b.get('mlab', 0)} |")
+                    f"{b['ram_bits']:,} | {b['dsp']} | {b['mlab']} |")
     paper = doc["paper"]
     rows.append(f"| paper (TABLE 1) | logic {paper['logic']:,} | | {paper['m20k']} M20K | | "
                 f"{paper['multipliers']} multipliers | |")

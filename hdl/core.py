@@ -116,7 +116,9 @@ class Core(wiring.Component):
         self._route_results(m, regions, csr)
         taken = regions.i.valid & regions.i.ready
         done = regions.o.valid & regions.o.ready
-        in_flight = Signal(range(1 << 16))        # requests taken, their results not yet out
+        # requests taken, their results not yet out: the request FIFO's and the
+        # few after it (checker, summer, classifier: fewer than 16)
+        in_flight = Signal(range(self.params.request_depth + 16))
         m.d.sync += in_flight.eq(in_flight + taken - done)
         with m.If(csr.control.soft_reset):        # the datapath drops them all
             m.d.sync += in_flight.eq(0)

@@ -125,8 +125,7 @@ class QuadrantSummer(wiring.Component):
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
 
-        # issue the reads of this cycle (continuous assignments, so that a
-        # 4-state simulator sees count 0 from time 0, not X until the first request)
+        # issue the reads of this cycle
         row_end = c + lanes >= cb
         reads = running & ~empty & (r < rb)
         m.d.comb += [self.rd.addr.eq(base + c),

@@ -300,7 +300,7 @@
 #define BRFCORE_ID_MEM_PENDING_VALUE_SHIFT 0u
 #define BRFCORE_ID_MEM_PENDING_VALUE_MASK 0xFFFFFFFFu
 
-/* ID_SUM_LANES (RO): L, pixels of a quadrant row summed per cycle */
+/* ID_SUM_LANES (RO): sum_lanes, pixels of a quadrant row summed per cycle */
 #define BRFCORE_ID_SUM_LANES_OFFSET 0xCCu
 #define BRFCORE_ID_SUM_LANES_RESET 0x10u
 #define BRFCORE_ID_SUM_LANES_VALUE_SHIFT 0u

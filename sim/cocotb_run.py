@@ -70,7 +70,11 @@ def for_icarus(text):
     value the reset does not touch) latches X on the first edge. Assigned in
     an `initial` after #0 instead, X -> 0 is an event every block sees.
     """
-    return _TIME_ZERO.sub(lambda m: f"reg {m[1]} ;\n  initial #0 {m[1]}  = 1'h0;", text)
+    text, found = _TIME_ZERO.subn(lambda m: f"reg {m[1]} ;\n  initial #0 {m[1]}  = 1'h0;", text)
+    if not found and "always @*" in text:
+        raise RuntimeError("for_icarus: yosys' time-0 trigger register was not found (has "
+                           "its name changed?): Icarus would start the design at X")
+    return text
 
 
 def _build_root():

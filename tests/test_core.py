@@ -257,8 +257,9 @@ def test_requests_through_the_registers(camera):
 def test_busy_and_request_level(camera):
     """STATUS.BUSY and REQUEST_LEVEL as a CPU sees them: requests pushed before
     their frame wait in the request FIFO (its head until the rows it needs are
-    in: the level is N, the core busy), the frame comes, every result is
-    popped, and then the level is 0 and the core idle."""
+    in: the level is N, the core busy), the frame comes, the core stays busy
+    while results are still to come, also once the FIFO is empty (requests
+    in flight), and once every result is popped the level is 0 and the core idle."""
     from amaranth.sim import Simulator
     from brfcore.programs import classifier_program, dictionary_program
     from brfcore.registers import RegisterMap
@@ -283,12 +284,17 @@ def test_busy_and_request_level(camera):
         await c.write("CONTROL", rmap.encode("CONTROL", ENABLE=1))
         for word in video_beats(p, frame):
             await _put(ctx, bench.video, word)
-        tags = []
+        tags, polls = [], []
         while len(tags) < n:
+            polls.append(((await c.read_fields("STATUS"))["BUSY"],
+                          (await c.read_fields("REQUEST_LEVEL"))["VALUE"], len(tags)))
             result = await c.take_result()
             if result is not None:
                 tags.append(result.tag)
         seen["tags"] = tags
+        # the FIFO empty, results still to come: busy (requests in flight)
+        seen["in flight"] = any(busy and not level for busy, level, _ in polls)
+        seen["busy while results come"] = all(busy for busy, _, _ in polls)
         await ctx.tick().repeat(20)
         seen["done"] = ((await c.read_fields("STATUS"))["BUSY"],
                         (await c.read_fields("REQUEST_LEVEL"))["VALUE"])
@@ -297,4 +303,5 @@ def test_busy_and_request_level(camera):
     sim.add_clock(1e-8)
     sim.add_testbench(cpu)
     sim.run()
-    assert seen == {"idle": 0, "waiting": (1, n), "tags": list(range(n)), "done": (0, 0)}
+    assert seen == {"idle": 0, "waiting": (1, n), "tags": list(range(n)), "in flight": True,
+                    "busy while results come": True, "done": (0, 0)}
