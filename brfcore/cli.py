@@ -325,6 +325,7 @@ def cmd_demo(args):
 
 
 def parser():
+    from . import bench_classify
     top = argparse.ArgumentParser(prog="brfcore", description=__doc__)
     sub = top.add_subparsers(dest="command", required=True)
 
@@ -356,7 +357,7 @@ def parser():
                         "or a whole frame in internal memory")
     p.add_argument("--band-lines", type=int, default=None, help="pool: R (default 64)")
     p.add_argument("--sum-lanes", type=int, default=CoreParams.sum_lanes,
-                   help="pool: pixels summed per cycle (default 16; the paper 2)")
+                   help=f"pool: pixels summed per cycle (default {CoreParams.sum_lanes}; the paper 2)")
     p.add_argument("--unsorted", action="store_true",
                    help="pool: keep the requests in their random order (default: by top row)")
     p.add_argument("--mem-latency", type=int, default=20, help="pool: memory read latency")
@@ -414,7 +415,11 @@ def parser():
     p.add_argument("--test", type=int, default=1000,
                    help="classify: CIFAR-10 test images (10000 = all)")
     p.add_argument("--c", type=float, default=None,
-                   help="classify: a fixed SVM C (default: chosen by cross-validation)")
+                   help="classify: a fixed SVM C (default: chosen from --c-grid by "
+                        "cross-validation)")
+    p.add_argument("--c-grid", type=bench_classify._grid, default=None,
+                   help=f"classify: the C values cross-validation chooses from "
+                        f"(default {','.join(map(str, bench_classify.C_GRID))})")
     p.add_argument("--repeat", type=int, default=15)
     p.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
                    help="band: R values to compare")

@@ -42,7 +42,7 @@ class QuantizedClassifier:
         """(N, J) int64 class likelihoods of (N, 4K) feature vectors.
 
         Exact integers: through a float64 matrix product (BLAS) when every
-        partial sum is below 2^53 in magnitude, else an int64 one."""
+        partial sum is below 2^52 in magnitude, else an int64 one."""
         fvs = np.asarray(fvs, dtype=np.int64)
         coefs, bias = np.asarray(self.coefs, np.int64), np.asarray(self.bias, np.int64)
         if fvs.size and coefs.size:

@@ -70,3 +70,12 @@ def test_sim_pool_band_on_a_small_frame(capsys):
     doc = _json(capsys)
     assert doc["mismatches"] == 0 and doc["errors_seen"] == doc["errors_expected"] > 0
     assert doc["model_matches"] is True and doc["avalon_violations"] == 0
+
+
+def test_bench_classify_options_reach_the_bench():
+    """The shared bench parser takes classify's --c-grid (and a bad grid is refused)."""
+    from brfcore.cli import parser
+    args = parser().parse_args(["bench", "classify", "--data", "d", "--c-grid", "0.1,1"])
+    assert args.c_grid == [0.1, 1.0]
+    with pytest.raises(SystemExit):
+        parser().parse_args(["bench", "classify", "--c-grid", "0,1"])
