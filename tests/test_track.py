@@ -143,9 +143,11 @@ def test_training_is_rejected_when_the_hyperplane_turns(one_target):
     # the default trains periodically: on frames 0 and 5 of 0..5
     tracker = Tracker(truth[0])
     tracker.start(clip[0])
+    trainings = []
     for f in clip[1:6]:
         tracker.update(f)
-    assert tracker.targets[0].trained + tracker.targets[0].rejected == 2
+        trainings.append(tracker.targets[0].trained + tracker.targets[0].rejected)
+    assert trainings == [1, 1, 1, 1, 2]
 
 
 def test_lost_below_the_score_and_resumes_on_two_detections(one_target):
@@ -284,9 +286,12 @@ def test_normalized_scores_agree_on_core_and_host(one_target):
     core, host = captured["core"], captured["host"]
     assert np.abs(core - host).max() < 0.02 * np.abs(host).max()
     assert np.corrcoef(core, host)[0, 1] > 0.999
-    for f in clip[2:6]:
-        tracker.update(f)
     t = tracker.targets[0]
-    assert t.trained >= 4 and len(t.recent) == 2
+    for f in clip[2:5]:
+        tracker.update(f)
+    newest, trained = t.recent[-1], t.trained
+    tracker.update(clip[5])
+    assert t.trained == trained + 1 and t.trained >= 4 and len(t.recent) == 2
+    assert t.recent[0] is newest                # kept: the newest before, and this one
     with pytest.raises(ValueError, match="history"):
         TrackerConfig(history=-1)
