@@ -29,6 +29,7 @@ import numpy as np
 
 from .model import Dictionary, QuantizedClassifier, extract_pfv
 from .model.binarize import check_frame
+from .model.classify import labels_of
 from .model.pool import RequestError, check_requests, fits_request_fields
 from .model.store import group_results
 from .params import CoreParams
@@ -202,10 +203,9 @@ def model_results(params, dictionary, classifier, frames, groups, wants, *, tabl
 
 
 def _frame_result(classifier, fvs, codes):
-    """A FrameResult with the likelihoods computed once, the labels their
-    first largest row (what classifier.labels gives)."""
+    """A FrameResult, the likelihoods computed once for the labels too."""
     likelihoods = classifier.likelihoods(fvs)
-    return FrameResult(fvs, likelihoods, np.argmax(likelihoods, axis=1), codes.astype(np.int64))
+    return FrameResult(fvs, likelihoods, labels_of(likelihoods), codes.astype(np.int64))
 
 
 def _drop_unwanted(results, wants):
@@ -231,8 +231,8 @@ class ModelCore(CoreDriver):
                              wants, table=self._activation_table())
 
     def _activation_table(self):
-        from .model.extract import _LUT_MAX_BITS, ActivationTable
-        if self.params.patch_bits > _LUT_MAX_BITS:
+        from .model.extract import ActivationTable
+        if not ActivationTable.fits(self.params):
             return None                          # extract_pfv takes the packed path
         if self._table is None:
             self._table = ActivationTable(self.dictionary, self.params)

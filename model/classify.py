@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["QuantizedClassifier", "Training", "train_classifier", "quantize"]
+__all__ = ["QuantizedClassifier", "Training", "train_classifier", "quantize", "labels_of"]
 
 
 @dataclass(frozen=True)
@@ -55,10 +55,15 @@ class QuantizedClassifier:
 
     def labels(self, fvs):
         """(N,) label indices: the first largest likelihood."""
-        return np.argmax(self.likelihoods(fvs), axis=1)
+        return labels_of(self.likelihoods(fvs))
 
     def predict(self, fvs):
         return np.asarray(self.classes)[self.labels(fvs)]
+
+
+def labels_of(likelihoods):
+    """(N,) the row of each request's first largest likelihood (the core's label)."""
+    return np.argmax(likelihoods, axis=1)
 
 
 def quantize(weights, intercepts, params, classes):

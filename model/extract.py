@@ -94,8 +94,13 @@ def pfv_of_codes(codes, dictionary, params, *, chunk=1 << 16):
 class ActivationTable:
     """The PFV of every possible code, for T <= 16: extraction is one lookup."""
 
+    @staticmethod
+    def fits(params):
+        """Whether the 2^T codes of `params` are few enough for a table."""
+        return params.patch_bits <= _LUT_MAX_BITS
+
     def __init__(self, dictionary, params):
-        if params.patch_bits > _LUT_MAX_BITS:
+        if not self.fits(params):
             raise ValueError(f"a lookup table needs W*W <= {_LUT_MAX_BITS}, "
                              f"not {params.patch_bits}: use extract_pfv_packed")
         dictionary.check(params)
@@ -121,7 +126,7 @@ def extract_pfv(frame, dictionary, params, *, table=None):
     """
     frame = check_frame(frame, params)
     _check_dictionary(dictionary, params)
-    if params.patch_bits > _LUT_MAX_BITS:
+    if not ActivationTable.fits(params):
         return extract_pfv_packed(frame, dictionary, params)
     table = table or ActivationTable(dictionary, params)
     return _into_volume(frame.shape, table(patch_codes(frame, params)), params)

@@ -34,7 +34,6 @@ __all__ = ["RealFields", "learn_real_fields", "encode_real", "encode_binary1",
            "encode_binary2"]
 
 _CHUNK = 1 << 20           # elements of the largest (patches x K) temporary
-_LUT_MAX_BITS = 16         # per-code tables up to 2^16 codes
 _NORM_EPS = 10.0           # added to the patch variance (0..255 pixel units)
 _ZCA_EPS = 0.1             # added to the eigenvalues of the whitening
 
@@ -213,7 +212,7 @@ def _encode_binary(images, dictionary, params, respond, table, dtype):
     per_image = (h - wp + 1) * (w - wp + 1)
     # one lookup per patch when the 2^T codes are fewer than the patches
     lut = None
-    if params.patch_bits <= _LUT_MAX_BITS and (1 << params.patch_bits) <= n * per_image:
+    if ActivationTable.fits(params) and (1 << params.patch_bits) <= n * per_image:
         lut = table()
     out = np.empty((n, 4 * k), dtype)
     for part in _chunks(n, per_image, k):
