@@ -267,20 +267,14 @@ def cmd_verilog(args):
 
 def cmd_quartus(args):
     """The core's Quartus project tree, Platform Designer component and memory images."""
-    from .fpga_flow import write_memory_images, write_quartus_tree
+    from .fpga_flow import DEFAULT_CLASSIFIER, write_core_project
     params = CoreParams()
-    out = write_quartus_tree(_core(params, args), args.output, pixel_mhz=args.pixel_mhz,
-                             core_mhz=args.core_mhz, clock_of={"video": "pixel"},
-                             properties={"csr": {"readLatency": 1}})
-    dictionary = _dictionary(args.dictionary, params)
-    from .model.detect import train_face_detector
-    classifier, _ = train_face_detector(dictionary, params, window=32)
-    images = write_memory_images(out / "mem", params, dictionary=dictionary,
-                                 classifier=classifier)
+    out, images, _ = write_core_project(_core(params, args), args.output,
+                                     dictionary=_dictionary(args.dictionary, params),
+                                     pixel_mhz=args.pixel_mhz, core_mhz=args.core_mhz)
     print(f"wrote {out}: brfcore_core.qsf/.sdc/.v, build scripts, brfcore_core_hw.tcl, "
           f"{len(images)} memory images in mem/ (the dictionary, and the default "
-          f"classifier: the 32 x 32 face detector of model.detect, 2 of "
-          f"{params.num_classes} rows)")
+          f"classifier: {DEFAULT_CLASSIFIER} of {params.num_classes})")
 
 
 def cmd_registers(args):

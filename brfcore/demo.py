@@ -107,14 +107,11 @@ def _core_run(out, dictionary, simulator, size, fpga):
               {"K": params.num_fields, "W": params.patch_size, "J": params.num_classes}}
     if fpga:                     # the FPGA outputs of the full-size core
         start = time.perf_counter()
-        from .fpga_flow import write_memory_images, write_quartus_tree
+        from .fpga_flow import write_core_project
         from .hdl.core import Core
         full = CoreParams()
-        tree = write_quartus_tree(Core(full, dictionary=dictionary), out / "quartus",
-                                  clock_of={"video": "pixel"},
-                                  properties={"csr": {"readLatency": 1}})
-        face, _ = train_face_detector(dictionary, full, window=32)
-        write_memory_images(tree / "mem", full, dictionary=dictionary, classifier=face)
+        tree = write_core_project(Core(full, dictionary=dictionary), out / "quartus",
+                                  dictionary=dictionary).directory
         report["quartus_tree"] = str(tree)
         report["fpga_outputs_s"] = round(time.perf_counter() - start, 1)
     model, accuracy = train_face_detector(dictionary, params, window=32)

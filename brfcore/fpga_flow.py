@@ -12,6 +12,9 @@ a Platform Designer component, memory initialization files.
   clocks is a virtual pin, so it compiles and is timed on its own), and its
   `_hw.tcl`.
 - `hw_tcl_text`: a Platform Designer component from a wiring signature.
+- `write_core_project`: the IP core's tree (`write_quartus_tree`) with its
+  memory images, the default classifier loaded (what `brfcore quartus` and the
+  demo write).
 - `write_mif` / `write_hex` and their readers; `dictionary_image`,
   `classifier_images`: the contents of the dictionary and class-matrix RAMs.
 
@@ -20,6 +23,7 @@ domain, `<domain>_clk` / `<domain>_rst` for the others (`pixel_clk`).
 """
 
 from pathlib import Path
+from typing import NamedTuple
 
 from amaranth.hdl import Fragment, Value, ValueCastable
 from amaranth.hdl._ir import PortDirection
@@ -29,7 +33,7 @@ from amaranth.vendor import IntelPlatform
 __all__ = ["PIXEL_MHZ", "CORE_MHZ", "DEVICE", "FAMILY", "sdc_text", "qsf_text",
            "write_quartus_tree", "hw_tcl_text", "signature_ports", "write_mif", "read_mif",
            "write_hex", "read_hex", "dictionary_image", "classifier_images",
-           "write_memory_images"]
+           "write_memory_images", "write_core_project", "DEFAULT_CLASSIFIER"]
 
 # 640 x 512 at 50 Hz is 16.4 Mpixel/s; 20 MHz leaves the blanking (paper, Table 3).
 PIXEL_MHZ = 20.0
@@ -361,3 +365,27 @@ def write_memory_images(out_dir, params, *, dictionary, classifier=None, macs=No
         write_mif(out_dir / f"{stem}.mif", words, width, comment=note)
         write_hex(out_dir / f"{stem}.hex", words, width, comment=note)
     return sorted(out_dir.glob("brfcore_*.*"))
+
+
+DEFAULT_CLASSIFIER = "the 32 x 32 face detector of model.detect (2 rows)"
+
+
+class CoreProject(NamedTuple):
+    directory: Path
+    images: list            # the memory image files
+    classifier: object      # the model.classify.QuantizedClassifier in them
+
+
+def write_core_project(core, out_dir, *, dictionary, pixel_mhz=PIXEL_MHZ, core_mhz=CORE_MHZ):
+    """The Quartus tree of the IP core `core` (an hdl.core.Core) in `out_dir`,
+    its csr on readLatency 1 and its video sink on the pixel clock, with the
+    memory images in out_dir/mem: the dictionary, and the class matrix of
+    DEFAULT_CLASSIFIER. Returns a CoreProject."""
+    from .model.detect import train_face_detector
+    out = write_quartus_tree(core, out_dir, pixel_mhz=pixel_mhz, core_mhz=core_mhz,
+                             clock_of={"video": "pixel"},
+                             properties={"csr": {"readLatency": 1}})
+    classifier, _ = train_face_detector(dictionary, core.params, window=32)
+    images = write_memory_images(out / "mem", core.params, dictionary=dictionary,
+                                 classifier=classifier)
+    return CoreProject(out, images, classifier)

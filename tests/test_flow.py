@@ -13,7 +13,7 @@ from amaranth.lib.wiring import In, Out
 from brfcore import CoreParams
 from brfcore.fpga_flow import (CONSTRAINTS, classifier_images, hw_tcl_text, qsf_text,
                                read_hex, read_mif, sdc_text, write_hex, write_memory_images,
-                               write_mif, write_quartus_tree)
+                               write_core_project, write_mif, write_quartus_tree)
 from brfcore.hdl.extractor import FeatureExtractor
 from brfcore.model import default_dictionary
 from brfcore.model.classify import QuantizedClassifier
@@ -261,3 +261,18 @@ def test_quartus_tree_of_the_video_input_compiles_and_has_two_clocks(tmp_path):
     assert props["i", "associatedClock"] == "pixel_clock" and props["o", "associatedClock"] == "clock"
     virtual = set(re.findall(r"VIRTUAL_PIN ON -to (\S+)", (out / "video_input.qsf").read_text()))
     assert {"rst", "pixel_rst", "i__data[0]"} <= virtual and not {"clk", "pixel_clk"} & virtual
+
+
+def test_core_project_holds_the_tree_and_the_default_classifier(tmp_path):
+    from brfcore.hdl.core import Core
+    params = CoreParams(max_width=64, max_height=48, num_classes=2)
+    dictionary = default_dictionary()
+    out, images, face = write_core_project(Core(params, dictionary=dictionary),
+                                           tmp_path / "q", dictionary=dictionary, core_mhz=200)
+    assert {p.name for p in images} == {f"brfcore_{s}.{e}" for s in
+                                        ("dictionary", "coefs", "biases") for e in ("mif", "hex")}
+    assert "set CORE_CLOCK_MHZ 200 }" in (out / "brfcore_core.sdc").read_text()
+    assert "readLatency" in (out / "brfcore_core_hw.tcl").read_text()
+    assert face.coefs.shape[0] == 2
+    for key, (words, width) in classifier_images(face, params).items():
+        assert read_hex(out / "mem" / f"brfcore_{key}.hex") == words
