@@ -26,6 +26,22 @@ def test_integer_likelihoods_equal_reference():
         assert cl.tolist() == want_cl and label == want_label
 
 
+def test_likelihoods_beyond_float_precision_stay_exact():
+    """Partial sums of 2^52 and more (beyond CoreParams' ranges) take the int64
+    product: a float64 one would lose the low bits."""
+    rng = np.random.default_rng(1)
+    big = (1 << 30) + 1
+    coefs = np.array([[big, -big, 3, 1], [1, 2, big, big]])
+    model = QuantizedClassifier(coefs, np.array([1, -1]), np.arange(2))
+    fvs = np.concatenate([np.array([[big, 0, 0, 0], [0, 0, big, big - 2]]),
+                          rng.integers(0, 1 << 22, (6, 4))])
+    got = model.likelihoods(fvs)
+    assert got.dtype == np.int64
+    for fv, cl in zip(fvs, got):
+        assert cl.tolist() == reference_likelihoods(fv, coefs, model.bias)[0]
+    assert float(big) * float(big) != big * big == got[0, 0] - 1     # float64 loses the 1
+
+
 def test_label_ties_take_the_lowest_index():
     p = CoreParams(num_fields=1, num_classes=3)
     model = QuantizedClassifier(np.zeros((3, 4), int), np.array([5, 7, 7]), np.arange(3))

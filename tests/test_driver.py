@@ -91,6 +91,22 @@ def test_model_backend_is_the_golden_model(scenario, small_dictionary):
     assert set(results[0].errors.tolist()) == {0, 1, 2, 3}
 
 
+def test_model_backend_forgets_the_old_dictionary(scenario, small_dictionary):
+    """A new dictionary replaces the activation table the model backend keeps."""
+    frames, groups, wants = scenario
+    classifier = _classifier(SMALL, 2)
+    other = learned_dictionary(SMALL, seed=1)
+    assert not np.array_equal(other.fields, small_dictionary.fields)
+    core = _open("model", small_dictionary, classifier)
+    core.process(frames, groups, wants)
+    core.load_dictionary(other)
+    got = core.process(frames, groups, wants)
+    want = _open("model", other, classifier).process(frames, groups, wants)
+    assert first_difference(want, got) is None
+    assert first_difference(_open("model", small_dictionary, classifier).process(
+        frames, groups, wants), got) is not None
+
+
 def test_amaranth_backend_answers_as_the_model(scenario, small_dictionary):
     """The simulated core, loaded through its registers, under random idle,
     backpressure and memory timing: every FV, likelihood, label and error
