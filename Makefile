@@ -4,6 +4,7 @@ BIN    := $(VENV)/bin
 READY  := $(VENV)/.installed
 RUN    := PATH="$(abspath $(BIN)):$$PATH" $(BIN)
 JOBS   ?= 2
+DATA   ?=
 
 .PHONY: help test test-full demo bench verilog quartus resources registers clean
 
@@ -11,7 +12,8 @@ help:
 	@echo "make demo       the main job on the embedded defaults (report in build/demo)"
 	@echo "make test       the fast regression: model, HDL on Amaranth, Icarus and Verilator"
 	@echo "make test-full  also the long full-frame runs"
-	@echo "make bench      benchmarks, JSON in build/bench"
+	@echo "make bench      benchmarks, JSON in build/bench; DATA=../shared/data adds the"
+	@echo "                applications' (classify, detect, tracking) on that data"
 	@echo "make verilog    Verilog of the core (build/verilog/brfcore_core.v) and of blocks"
 	@echo "make quartus    Quartus project tree of the core in build/quartus (no Quartus needed)"
 	@echo "make resources  yosys resource estimates of the core, build/reports/resources.{json,md}"
@@ -38,6 +40,11 @@ bench: $(READY)
 	$(RUN)/brfcore resources extract --json > build/bench/resources_extract.json
 	$(RUN)/brfcore bench band --json > build/bench/band.json
 	$(RUN)/brfcore sim pool --simulator verilator --size 640x512 --requests 200 --windows 400 --json > build/bench/pool_verilator.json
+ifneq ($(DATA),)
+	$(RUN)/brfcore bench classify --data $(DATA) --out build/bench/classify --json > build/bench/classify.json
+	$(RUN)/brfcore bench detect --data $(DATA)/tracking --plot build/bench/detect_pr.png --json > build/bench/detect.json
+	$(RUN)/brfcore bench tracking --data $(DATA)/tracking --json > build/bench/tracking.json
+endif
 	cat build/bench/*.json
 
 verilog: $(READY)
