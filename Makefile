@@ -6,7 +6,7 @@ RUN    := PATH="$(abspath $(BIN)):$$PATH" $(BIN)
 JOBS   ?= 2
 DATA   ?=
 
-.PHONY: help test test-full demo bench verilog quartus resources registers clean
+.PHONY: help test test-full demo bench verilog quartus firmware resources registers clean
 
 help:
 	@echo "make demo       the main job on the embedded defaults (report in build/demo)"
@@ -16,6 +16,7 @@ help:
 	@echo "                applications' (classify, detect, tracking) on that data"
 	@echo "make verilog    Verilog of the core (build/verilog/brfcore_core.v) and of blocks"
 	@echo "make quartus    Quartus project tree of the core in build/quartus (no Quartus needed)"
+	@echo "make firmware   the C driver (firmware/) built for the default core, build/firmware"
 	@echo "make resources  yosys resource estimates of the core, build/reports/resources.{json,md}"
 	@echo "make registers  regenerate docs/registers.md and include/brfcore_regs.h"
 	@echo "make clean      remove build/"
@@ -55,6 +56,11 @@ verilog: $(READY)
 
 quartus: $(READY)
 	$(RUN)/brfcore quartus -o build/quartus
+
+firmware:
+	mkdir -p build/firmware
+	cc -std=c99 -Wall -Wextra -Werror -pedantic -O2 -Iinclude -Ifirmware -c firmware/brfcore.c -o build/firmware/brfcore.o
+	@echo "built build/firmware/brfcore.o (the register map of include/brfcore_regs.h)"
 
 resources: $(READY)
 	$(RUN)/brfcore resources core --report build/reports --json > /dev/null
