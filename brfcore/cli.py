@@ -394,43 +394,50 @@ def parser():
     p.set_defaults(run=cmd_registers)
 
     p = sub.add_parser("bench", help="benchmarks, each a JSON object with --json")
-    p.add_argument("what", choices=["model", "exactness", "band", "classify", "core", "detect",
-                                    "tracking"])
-    p.add_argument("--simulator", choices=SIMULATORS, default="verilator",
-                   help="core: the simulator of the emitted core")
-    p.add_argument("--windows", type=int, default=20000, help="core: detection requests")
-    p.add_argument("--size", type=_size, default=(640, 512), help="core: frame WIDTHxHEIGHT")
-    p.add_argument("--mem-latency", type=int, default=20, help="core: memory read latency")
-    p.add_argument("--data", help="classify: folder holding classification/*.zip")
-    p.add_argument("--out", default="build/bench/classify",
-                   help="classify: folder for classify.json and classify.png")
-    p.add_argument("--train", type=int, default=1000,
-                   help="classify: CIFAR-10 training images (50000 = all)")
-    p.add_argument("--test", type=int, default=1000,
-                   help="classify: CIFAR-10 test images (10000 = all)")
-    p.add_argument("--c", type=float, default=None,
-                   help="classify: a fixed SVM C (default: chosen from --c-grid by "
-                        "cross-validation)")
-    p.add_argument("--c-grid", type=bench_classify._grid, default=None,
-                   help=f"classify: the C values cross-validation chooses from "
-                        f"(default {','.join(map(str, bench_classify.C_GRID))})")
-    p.add_argument("--repeat", type=int, default=15)
-    p.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
-                   help="band: R values to compare")
-    p.add_argument("--latency", type=int, nargs="+", default=[20, 100],
-                   help="band: memory read latencies (cycles)")
-    p.add_argument("--window", type=int, default=64, help="band: detection window side")
-    p.add_argument("--step", type=int, default=8, help="band: detection window step")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--sequences", nargs="+", default=None,
-                   help="detect, tracking: the sequences under --data (default: detect the "
-                        "face sequences, tracking all)")
-    p.add_argument("--backend", default="model",
-                   help="detect, tracking: the driver backend (model, amaranth, icarus, "
-                        "verilator)")
-    cli_detect.add_bench_arguments(p)
-    cli_track.add_bench_arguments(p)
-    p.set_defaults(run=cmd_bench)
+    benches = p.add_subparsers(dest="what", required=True, metavar="WHAT")
+
+    def bench(name, text):
+        b = benches.add_parser(name, help=text, description=text)
+        b.add_argument("--json", action="store_true")
+        b.set_defaults(run=cmd_bench)
+        return b
+
+    def windows(b):
+        b.add_argument("--window", type=int, default=64, help="detection window side")
+        b.add_argument("--step", type=int, default=8, help="detection window step")
+
+    def sequences(b, default):
+        b.add_argument("--data", required=True, help="a folder of sequences in the "
+                                                     "MILTrack layout (e.g. ../shared/data/tracking)")
+        b.add_argument("--sequences", nargs="+", default=None,
+                       help=f"the sequences under --data (default: {default})")
+        b.add_argument("--backend", default="model",
+                       help="the driver backend (model, amaranth, icarus, verilator)")
+
+    b = bench("model", "PFV volume of a 640x512 frame vs scikit-image LBP")
+    b.add_argument("--repeat", type=int, default=15)
+    bench("exactness", "integer PFV vs the real-valued rule, bits per million")
+    b = bench("band", "band store cycles by R and memory latency")
+    b.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
+                   help="R values to compare")
+    b.add_argument("--latency", type=int, nargs="+", default=[20, 100],
+                   help="memory read latencies (cycles)")
+    windows(b)
+    b = bench("core", "the emitted core on a real frame with detection windows")
+    b.add_argument("--simulator", choices=SIMULATORS, default="verilator")
+    b.add_argument("--windows", type=int, default=20000, help="detection requests")
+    b.add_argument("--size", type=_size, default=(640, 512), help="frame WIDTHxHEIGHT")
+    b.add_argument("--mem-latency", type=int, default=20, help="memory read latency")
+    windows(b)
+    bench_classify.add_arguments(benches.add_parser(
+        "classify", help="Fig. 5 and Fig. 6: CIFAR-10, KTH-TIPS, LBP",
+        description=bench_classify.__doc__.split("\n\n")[0])).set_defaults(run=cmd_bench)
+    b = bench("detect", "face detection on annotated sequences, ours and the LBP cascade")
+    sequences(b, "the face sequences")
+    cli_detect.add_bench_arguments(b)
+    b = bench("tracking", "tracking on MILTrack-layout sequences, ours and OpenCV's")
+    sequences(b, "all")
+    cli_track.add_bench_arguments(b)
 
     cli_track.add_commands(sub)
 

@@ -72,10 +72,19 @@ def test_sim_pool_band_on_a_small_frame(capsys):
     assert doc["model_matches"] is True and doc["avalon_violations"] == 0
 
 
-def test_bench_classify_options_reach_the_bench():
-    """The shared bench parser takes classify's --c-grid (and a bad grid is refused)."""
+def test_each_bench_takes_its_own_options():
+    """`bench classify` has every option of the classify bench (--c-grid, --ks),
+    a bad grid is refused, and no bench takes another's options or runs
+    without the data it needs."""
     from brfcore.cli import parser
-    args = parser().parse_args(["bench", "classify", "--data", "d", "--c-grid", "0.1,1"])
-    assert args.c_grid == [0.1, 1.0]
-    with pytest.raises(SystemExit):
-        parser().parse_args(["bench", "classify", "--c-grid", "0,1"])
+    args = parser().parse_args(["bench", "classify", "--data", "d", "--c-grid", "0.1,1",
+                                "--ks", "100,200"])
+    assert args.c_grid == [0.1, 1.0] and args.ks == [100, 200]
+    for argv in (["bench", "classify", "--data", "d", "--c-grid", "0,1"],
+                 ["bench", "classify", "--data", "d", "--windows", "5"],
+                 ["bench", "model", "--data", "d"],
+                 ["bench", "tracking", "--json"],
+                 ["bench", "detect", "--data", "d", "--trackers", "kcf"]):
+        with pytest.raises(SystemExit):
+            parser().parse_args(argv)
+    assert parser().parse_args(["bench", "core", "--windows", "5"]).windows == 5
