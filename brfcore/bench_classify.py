@@ -56,6 +56,7 @@ from .params import CoreParams
 
 __all__ = ["CIFAR_ZIP", "KTH_ZIP", "PAPER", "find_archive", "read_cifar", "read_kth",
            "lbp_codes", "lbp_quadrant_features", "quadrant_pixel_counts", "choose_c", "run",
+           "C_GRID", "C_BOUNDS",
            "main",
            "add_arguments", "run_from_args"]
 
@@ -94,8 +95,10 @@ DEFAULT_TRAIN = 1000
 DEFAULT_TEST = 1000
 DEFAULT_PATCHES = 100_000
 DEFAULT_FOLDS = 4
-C_GRID = (0.001, 0.01, 0.1, 1.0)          # the SVM's C is chosen from these ...
-CV_FOLDS = 3                              # ... by 3-fold CV on the training set
+C_GRID = (0.0001, 0.001, 0.01, 0.1, 1.0)  # the SVM's C is chosen from these ...
+CV_FOLDS = 3                              # ... by 3-fold CV on the training set;
+C_BOUNDS = (1e-6, 100.0)                  # a best C on the grid's edge extends it by
+                                          # decades that way, within these bounds
 
 
 # -- data ----------------------------------------------------------------------------
@@ -288,19 +291,41 @@ def _encode_any(variant, images, fields, params, normalize):
     return out
 
 
-def choose_c(fvs, labels, params, seed, grid=C_GRID, folds=CV_FOLDS):
-    """(C, {C: mean accuracy}): the C of `grid` with the best stratified
+def _decade(c, up):
+    """c times or divided by 10, rounded to 3 significant digits (0.001 / 10 = 0.0001)."""
+    return float(f"{(c * 10 if up else c / 10):.3g}")
+
+
+def choose_c(fvs, labels, params, seed, grid=C_GRID, folds=CV_FOLDS, bounds=C_BOUNDS):
+    """(C, {C: mean accuracy}, search): the C with the best stratified
     `folds`-fold cross-validated accuracy (float SVM) on the training set
-    alone; a tie goes to the smaller C."""
+    alone; a tie goes to the smaller C.
+
+    The search starts on `grid`. While the best accuracy is reached only on
+    an edge of the C values tried (the smallest or the largest), the values
+    are extended by a decade past that edge (C / 10 or C * 10), as long as the
+    new C stays within `bounds` (low, high); so the chosen C has a tried
+    neighbour on each side that is no better, unless a bound stopped the
+    search. `search` = {"grid": the initial grid, "added": the Cs added, in
+    order, "bound_hit": None, "lower" or "upper" (the best is still on that
+    edge, and a decade further would cross the bound)}.
+    """
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.model_selection import StratifiedKFold
     from .model import train_classifier
+    grid = sorted(float(c) for c in grid)
+    low, high = (float(b) for b in bounds)
+    if not grid or grid[0] <= 0:
+        raise ValueError(f"grid = {grid}: allowed one or more C > 0")
+    if not 0 < low <= high:
+        raise ValueError(f"bounds = {bounds}: allowed 0 < low <= high")
     labels = np.asarray(labels)
     folds = max(2, min(folds, int(np.bincount(labels).min())))
     split = list(StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
                  .split(np.zeros(len(labels)), labels))
     scores = {}
-    for c in sorted(grid):
+
+    def score(c):
         accs = []
         for tr, va in split:
             with warnings.catch_warnings():
@@ -308,21 +333,46 @@ def choose_c(fvs, labels, params, seed, grid=C_GRID, folds=CV_FOLDS):
                 training = train_classifier(fvs[tr], labels[tr], params, c=c, seed=seed)
             accs.append(float(np.mean(training.predict_float(fvs[va]) == labels[va])))
         scores[c] = float(np.mean(accs))
-    best = max(scores.values())
-    return min(c for c, a in scores.items() if a == best), scores
+
+    def within(c):
+        return low * (1 - 1e-9) <= c <= high * (1 + 1e-9)
+
+    for c in grid:
+        score(c)
+    added = []
+    while True:
+        best, tried = max(scores.values()), sorted(scores)
+        winners = [c for c in tried if scores[c] == best]
+        if any(tried[0] < c < tried[-1] for c in winners):
+            break                                         # the best is enclosed
+        steps = [_decade(c, up) for c, up in ((tried[0], False), (tried[-1], True))
+                 if c in winners and within(_decade(c, up))]
+        if not steps:
+            break                                         # a bound stops the search
+        for c in steps:
+            score(c)
+            added.append(c)
+    best, tried = max(scores.values()), sorted(scores)
+    chosen = min(c for c in tried if scores[c] == best)
+    bound_hit = None
+    if not any(tried[0] < c < tried[-1] and scores[c] == best for c in tried):
+        bound_hit = "lower" if chosen == tried[0] else "upper"
+    return chosen, {c: scores[c] for c in tried}, {"grid": grid, "added": added,
+                                                   "bound_hit": bound_hit}
 
 
 def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=None,
-              grid=C_GRID):
+              grid=C_GRID, bounds=C_BOUNDS):
     """Float and quantized test accuracy of the project's SVM; flags
-    non-convergence. c = None: C chosen by choose_c on the training set."""
+    non-convergence. c = None: C chosen by choose_c on the training set
+    ("cv_accuracy" of every C tried, "c_search" how the grid was extended)."""
     from sklearn.exceptions import ConvergenceWarning
     from .model import train_classifier
     train_fv, train_labels = np.asarray(train_fv), np.asarray(train_labels)
-    cv = None
+    cv = search = None
     start = time.perf_counter()
     if c is None:
-        c, cv = choose_c(train_fv, train_labels, params, seed, grid)
+        c, cv, search = choose_c(train_fv, train_labels, params, seed, grid, bounds=bounds)
     cv_seconds = time.perf_counter() - start
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
@@ -333,6 +383,7 @@ def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=None
     result["c"] = c
     if cv is not None:
         result["cv_accuracy"] = {str(k): round(v, 4) for k, v in cv.items()}
+        result["c_search"] = search
         result["cv_seconds"] = round(cv_seconds, 2)
     return result
 
@@ -342,7 +393,7 @@ def _log(verbose, message):
         print(message, file=sys.stderr, flush=True)
 
 
-def _fig5(train, test, ks, patches, seed, verbose, c, grid):
+def _fig5(train, test, ks, patches, seed, verbose, c, grid, bounds):
     (xtr, ytr), (xte, yte) = train, test
     table, details = {v: {} for v in VARIANTS}, {v: {} for v in VARIANTS}
     for k in ks:
@@ -356,7 +407,8 @@ def _fig5(train, test, ks, patches, seed, verbose, c, grid):
             fields = learned_fields[kind]
             learned = time.perf_counter()
             acc = _classify(_encode(variant, xtr, fields, params), ytr,
-                            _encode(variant, xte, fields, params), yte, params, seed, c, grid)
+                            _encode(variant, xte, fields, params), yte, params, seed, c, grid,
+                            bounds)
             table[variant][str(k)] = round(acc["accuracy_float"], 4)
             if variant == "binary2":       # integer features: the core's class matrix applies
                 extra = {"accuracy_quantized": round(acc["accuracy_quantized"], 4),
@@ -366,15 +418,18 @@ def _fig5(train, test, ks, patches, seed, verbose, c, grid):
             details[variant][str(k)] = {
                 "train_accuracy": round(acc["train_accuracy"], 4),
                 "converged": acc["converged"], "c": acc["c"],
-                **{key: acc[key] for key in ("cv_accuracy", "cv_seconds") if key in acc},
+                **{key: acc[key] for key in ("cv_accuracy", "c_search", "cv_seconds")
+                   if key in acc},
                 "learn_seconds": round(learned - start, 2),
                 "seconds": round(time.perf_counter() - start, 2), **extra}
             _log(verbose, f"cifar10 {variant:8s} K={k:4d}: {acc['accuracy_float']:.4f} "
-                          f"C = {acc['c']} ({time.perf_counter() - start:.1f} s)")
+                          f"C = {acc['c']}{_bound_mark(acc)} "
+                          f"({time.perf_counter() - start:.1f} s)")
     return table, details
 
 
-def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c, grid):
+def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c, grid,
+                bounds):
     """(lbp accuracy, brf accuracy, brf details) on one train / test split."""
     k = LBP_BINS                                          # 4 * K = 4 * (P + 2) features
     params = _params(k, [img.shape for img in list(train_images) + list(test_images)])
@@ -382,33 +437,38 @@ def _lbp_vs_brf(train_images, ytr, test_images, yte, patches, seed, normalize, c
     if normalize:
         lbp_tr, lbp_te = (_as_frequencies(f, [lbp_pixel_counts(img.shape) for img in imgs])
                           for f, imgs in ((lbp_tr, train_images), (lbp_te, test_images)))
-    lbp = _classify(lbp_tr, ytr, lbp_te, yte, params, seed, c, grid)
+    lbp = _classify(lbp_tr, ytr, lbp_te, yte, params, seed, c, grid, bounds)
     fields = _learn("binary1", train_images, params, patches, seed)
     brf = _classify(_encode_any("binary1", train_images, fields, params, normalize), ytr,
                     _encode_any("binary1", test_images, fields, params, normalize), yte,
-                    params, seed, c, grid)
+                    params, seed, c, grid, bounds)
     return lbp, brf
 
 
-def _kth(path, patches, seed, folds, verbose, c, grid):
+def _kth(path, patches, seed, folds, verbose, c, grid, bounds):
     from sklearn.model_selection import StratifiedKFold
     images, labels, classes = read_kth(path)
     split = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
-    lbp_acc, brf_acc, lbp_cs, brf_cs = [], [], [], []
+    lbp_acc, brf_acc, lbp_cs, brf_cs, searches = [], [], [], [], {"lbp": [], "brf": []}
     for fold, (tr, te) in enumerate(split.split(np.zeros(len(labels)), labels)):
         lbp, brf = _lbp_vs_brf([images[i] for i in tr], labels[tr],
                                [images[i] for i in te], labels[te], patches, seed + fold, True, c,
-                               grid)
+                               grid, bounds)
         lbp_acc.append(lbp["accuracy_float"])
         brf_acc.append(brf["accuracy_float"])
         lbp_cs.append(lbp["c"])
         brf_cs.append(brf["c"])
+        for name, acc in (("lbp", lbp), ("brf", brf)):
+            if "c_search" in acc:
+                searches[name].append(acc["c_search"])
         _log(verbose, f"kth-tips fold {fold}: lbp {lbp_acc[-1]:.4f} brf {brf_acc[-1]:.4f}")
     return {"lbp": round(float(np.mean(lbp_acc)), 4), "brf": round(float(np.mean(brf_acc)), 4),
             "features": 4 * LBP_BINS, "images": int(len(labels)),
             "lbp_folds": [round(a, 4) for a in lbp_acc],
             "brf_folds": [round(a, 4) for a in brf_acc],
             "lbp_c": lbp_cs, "brf_c": brf_cs,
+            **({"lbp_c_search": searches["lbp"], "brf_c_search": searches["brf"]}
+               if searches["lbp"] else {}),
             "protocol": f"stratified {folds}-fold cross-validation over {len(labels)} images, "
                         f"{len(classes)} classes; quadrant histograms as frequencies"}
 
@@ -416,15 +476,19 @@ def _kth(path, patches, seed, folds, verbose, c, grid):
 # -- the benchmark -----------------------------------------------------------------------
 def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST, seed=0,
         out_dir="build/bench/classify", patches=DEFAULT_PATCHES, lbp=True,
-        kth_folds=DEFAULT_FOLDS, c=None, c_grid=C_GRID, plot=True, verbose=False):
+        kth_folds=DEFAULT_FOLDS, c=None, c_grid=C_GRID, c_bounds=C_BOUNDS, plot=True,
+        verbose=False):
     """Run Fig. 5 (and, with lbp, Fig. 6); write classify.json and classify.png to out_dir.
 
     Returns the JSON document: {"cifar10": {variant: {K: accuracy}}, "lbp":
     {dataset: {"lbp", "brf", "features"}}, "paper", "samples", "details",
     "seconds"}. Accuracies are fractions of the test images (float SVM).
-    c = None (the default): the SVM's C of every configuration is chosen from
-    c_grid by CV_FOLDS-fold cross-validation on its training set (choose_c)
-    and reported beside it ("c"); a number: that C everywhere.
+    c = None (the default): the SVM's C of every configuration is chosen by
+    CV_FOLDS-fold cross-validation on its training set (choose_c), from c_grid
+    extended by decades past an edge that scores best (within c_bounds), and
+    reported beside it ("c", "cv_accuracy", "c_search"); "c_chosen" lists every
+    configuration's C and whether the search stopped at a bound; a number:
+    that C everywhere.
     """
     from threadpoolctl import threadpool_limits
     for name, value, low in (("train", train, 2), ("test", test, 1), ("patches", patches, 1),
@@ -446,16 +510,19 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         xte, yte, _ = read_cifar(cifar, "test", test, seed)
         _log(verbose, f"cifar10: {len(xtr)} train, {len(xte)} test images read "
                       f"({time.perf_counter() - start:.1f} s)")
-        table, details = _fig5((xtr, ytr), (xte, yte), ks, patches, seed, verbose, c, c_grid)
+        table, details = _fig5((xtr, ytr), (xte, yte), ks, patches, seed, verbose, c, c_grid,
+                               c_bounds)
         doc = {"cifar10": table, "lbp": {}, "paper": PAPER,
                "samples": {"cifar10": {"train": int(len(xtr)), "test": int(len(xte)),
                                        "classes": classes, "greyscale": True}},
                "details": {"cifar10": details},
                "settings": {"patch_size": PATCH_SIZE, "ks": ks, "patches": patches,
                             "seed": seed, "c": "cv" if c is None else c,
-                            "c_grid": list(c_grid), "cv_folds": CV_FOLDS,
+                            "c_grid": sorted(float(g) for g in c_grid),
+                            "c_bounds": [float(b) for b in c_bounds], "cv_folds": CV_FOLDS,
                             "classifier": "model.classify.train_classifier (LinearSVC, "
-                                          f"C = {_c_text(c, c_grid)}, max_iter = 1000, "
+                                          f"C = {_c_text(c, c_grid, c_bounds)}, "
+                                          "max_iter = 1000, "
                                           "standardized features)",
                             "sparsity": CoreParams().sparsity,
                             "lbp": f"skimage local_binary_pattern P={LBP_POINTS}, "
@@ -464,17 +531,23 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         if lbp:
             t0 = time.perf_counter()
             lbp_c, brf_c = _lbp_vs_brf(list(xtr), ytr, list(xte), yte, patches, seed, False, c,
-                                       c_grid)
+                                       c_grid, c_bounds)
             doc["lbp"]["cifar10"] = {"lbp": round(lbp_c["accuracy_float"], 4),
                                      "brf": round(brf_c["accuracy_float"], 4),
                                      "lbp_c": lbp_c["c"], "brf_c": brf_c["c"],
+                                     **({"lbp_c_search": lbp_c["c_search"],
+                                         "brf_c_search": brf_c["c_search"]}
+                                        if "c_search" in lbp_c else {}),
                                      "features": 4 * LBP_BINS,
                                      "protocol": "the train / test images of cifar10"}
             _log(verbose, f"cifar10 lbp {lbp_c['accuracy_float']:.4f} brf "
                           f"{brf_c['accuracy_float']:.4f} ({time.perf_counter() - t0:.1f} s)")
-            doc["lbp"]["kth_tips"] = _kth(kth, patches, seed, kth_folds, verbose, c, c_grid)
+            doc["lbp"]["kth_tips"] = _kth(kth, patches, seed, kth_folds, verbose, c, c_grid,
+                                          c_bounds)
             doc["samples"]["kth_tips"] = {"images": doc["lbp"]["kth_tips"].pop("images"),
                                           "folds": kth_folds}
+    if c is None:
+        doc["c_chosen"] = c_chosen(doc)
     doc["seconds"] = round(time.perf_counter() - start, 1)
     if out_dir is not None:
         out = Path(out_dir)
@@ -485,11 +558,38 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
     return doc
 
 
-def _c_text(c, grid):
+def _c_text(c, grid, bounds=C_BOUNDS):
     if c is None:
-        return (f"chosen from {', '.join(str(g) for g in grid)} by {CV_FOLDS}-fold CV on the "
-                f"training set")
+        return (f"chosen from {', '.join(str(g) for g in sorted(grid))} by {CV_FOLDS}-fold CV "
+                f"on the training set, the grid extended by decades past a best edge within "
+                f"{bounds[0]:g}..{bounds[1]:g}")
     return str(c)
+
+
+def _bound_mark(acc):
+    search = acc.get("c_search") or {}
+    return {"lower": " (lower bound)", "upper": " (upper bound)"}.get(search.get("bound_hit"), "")
+
+
+def c_chosen(doc):
+    """{configuration: {"c", "added", "bound_hit"}} of a document whose C was
+    chosen by cross-validation: "cifar10/<variant>/K=<k>", "lbp/cifar10/<lbp|brf>",
+    "lbp/kth_tips/<lbp|brf>/fold<i>"."""
+    out = {}
+    for variant, rows in doc["details"]["cifar10"].items():
+        for k, row in rows.items():
+            out[f"cifar10/{variant}/K={k}"] = (row["c"], row.get("c_search"))
+    for name, row in doc.get("lbp", {}).items():
+        for key in ("lbp", "brf"):
+            cs, searches = row[f"{key}_c"], row.get(f"{key}_c_search")
+            if isinstance(cs, list):
+                for i, (c, search) in enumerate(zip(cs, searches or [None] * len(cs))):
+                    out[f"lbp/{name}/{key}/fold{i}"] = (c, search)
+            else:
+                out[f"lbp/{name}/{key}"] = (cs, searches)
+    return {name: {"c": c, "added": (search or {}).get("added", []),
+                   "bound_hit": (search or {}).get("bound_hit")}
+            for name, (c, search) in out.items()}
 
 
 def plot_results(doc, path):
@@ -557,6 +657,17 @@ def _grid(text):
     return grid
 
 
+def _bounds(text):
+    try:
+        bounds = [float(c) for c in text.split(",")]
+    except ValueError:
+        bounds = []
+    if len(bounds) != 2 or not 0 < bounds[0] <= bounds[1]:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LOW,HIGH with 0 < LOW <= HIGH, "
+                                         f"e.g. 1e-6,100")
+    return bounds
+
+
 def add_arguments(p):
     """The options of `brfcore bench classify` on an argparse parser."""
     p.add_argument("--data", required=True,
@@ -575,7 +686,13 @@ def add_arguments(p):
                    help="a fixed C for the SVM (default: chosen from --c-grid by "
                         f"{CV_FOLDS}-fold cross-validation on each training set)")
     p.add_argument("--c-grid", type=_grid, default=list(C_GRID),
-                   help="the C values cross-validation chooses from, e.g. 0.01,0.1,1")
+                   help="the C values cross-validation starts from, e.g. 0.01,0.1,1 (default "
+                        f"{','.join(f'{g:g}' for g in C_GRID)}); a best C on an edge extends "
+                        "it by decades within --c-bounds")
+    p.add_argument("--c-bounds", type=_bounds, default=list(C_BOUNDS), metavar="LOW,HIGH",
+                   help="the range the grid may be extended to (default "
+                        f"{C_BOUNDS[0]:g},{C_BOUNDS[1]:g}); --c-bounds equal to the grid's "
+                        "ends: no extension")
     p.add_argument("--no-lbp", action="store_true", help="skip the LBP comparison")
     p.add_argument("--json", action="store_true")
     return p
@@ -584,9 +701,10 @@ def add_arguments(p):
 def run_from_args(args):
     """Run from parsed options; returns the document.
 
-    Only `data` is needed: `out`, `train`, `test`, `ks`, `patches`, `seed`, `c`
-    and `no_lbp` default as in add_arguments() when the parser lacks them, so a
-    shared `brfcore bench` parser need only add the options it wants.
+    Only `data` is needed: `out`, `train`, `test`, `ks`, `patches`, `seed`, `c`,
+    `c_grid`, `c_bounds` and `no_lbp` default as in add_arguments() when the
+    parser lacks them, so a shared `brfcore bench` parser need only add the
+    options it wants.
     """
     data = getattr(args, "data", None)
     if data is None:
@@ -599,7 +717,12 @@ def run_from_args(args):
                patches=getattr(args, "patches", DEFAULT_PATCHES),
                lbp=not getattr(args, "no_lbp", False), c=getattr(args, "c", None),
                c_grid=tuple(getattr(args, "c_grid", None) or C_GRID),
+               c_bounds=tuple(getattr(args, "c_bounds", None) or C_BOUNDS),
                verbose=True)
+
+
+def _c_cell(row):
+    return f"{row['c']:g}" + ("!" if (row.get("c_search") or {}).get("bound_hit") else "")
 
 
 def format_table(doc):
@@ -611,11 +734,14 @@ def format_table(doc):
     lines.append("SVM C                     " + heads)
     for variant in VARIANTS:
         lines.append(f"  {LABELS[variant]:<24}" + "".join(
-            f"{doc['details']['cifar10'][variant][k]['c']:>8g}"
+            f"{_c_cell(doc['details']['cifar10'][variant][k]):>8}"
             for k in doc["cifar10"][variant]))
     for name, row in doc["lbp"].items():
         lines.append(f"{name}: LBP {100 * row['lbp']:.1f} %, binary RF {100 * row['brf']:.1f} %"
                      f" ({row['features']} features each; C {row['lbp_c']} / {row['brf_c']})")
+    hits = [name for name, row in doc.get("c_chosen", {}).items() if row["bound_hit"]]
+    if hits:
+        lines.append(f"C at a bound of the search (!): {', '.join(hits)}")
     lines.append(f"{doc['seconds']} s")
     return "\n".join(lines)
 

@@ -234,14 +234,21 @@ def test_pipeline_end_to_end(data_dir, tmp_path, capsys):
     assert doc["paper"]["fig5"]["axis_range"] == [0.45, 0.70]
     assert doc["settings"]["c"] == "cv" and doc["settings"]["ks"] == [8, 16]
     grid = doc["settings"]["c_grid"]
-    assert grid == list(bc.C_GRID)
+    assert grid == sorted(bc.C_GRID) and doc["settings"]["c_bounds"] == list(bc.C_BOUNDS)
     for variant, rows in doc["details"]["cifar10"].items():     # C chosen per configuration
         for k, row in rows.items():
-            cv = row["cv_accuracy"]
-            assert set(cv) == {str(c) for c in grid}, (variant, k, cv)
-            assert row["c"] in grid and cv[str(row["c"])] == max(cv.values()), (variant, k, row)
-    assert doc["lbp"]["cifar10"]["lbp_c"] in grid and doc["lbp"]["cifar10"]["brf_c"] in grid
-    assert len(doc["lbp"]["kth_tips"]["brf_c"]) == doc["samples"]["kth_tips"]["folds"]
+            cv, search = row["cv_accuracy"], row["c_search"]
+            assert search["grid"] == grid, (variant, k, search)
+            assert set(cv) == {str(c) for c in grid + search["added"]}, (variant, k, cv)
+            assert cv[str(row["c"])] == max(cv.values()), (variant, k, row)
+            assert doc["c_chosen"][f"cifar10/{variant}/K={k}"] == {
+                "c": row["c"], "added": search["added"], "bound_hit": search["bound_hit"]}
+    for key in ("lbp", "brf"):
+        assert doc["c_chosen"][f"lbp/cifar10/{key}"]["c"] == doc["lbp"]["cifar10"][f"{key}_c"]
+    folds = doc["samples"]["kth_tips"]["folds"]
+    assert len(doc["lbp"]["kth_tips"]["brf_c"]) == len(doc["lbp"]["kth_tips"]["brf_c_search"])
+    assert len(doc["lbp"]["kth_tips"]["brf_c"]) == folds
+    assert len(doc["c_chosen"]) == 3 * 2 + 2 + 2 * folds
     assert doc["seconds"] > 0
 
 
@@ -270,8 +277,9 @@ def test_choose_c_uses_the_training_set_only():
     params = CoreParams(num_fields=4)
     labels = np.repeat([0, 1], 30)
     fvs = rng.integers(0, 50, (60, 16)) + 40 * labels[:, None] * (np.arange(16) < 2)
-    c, scores = bc.choose_c(fvs, labels, params, seed=0, grid=(0.001, 0.1, 10.0))
-    assert set(scores) == {0.001, 0.1, 10.0}
+    c, scores, search = bc.choose_c(fvs, labels, params, seed=0, grid=(0.001, 0.1, 10.0),
+                                    bounds=(0.001, 10.0))
+    assert set(scores) == {0.001, 0.1, 10.0} and search["added"] == []
     assert scores[c] == max(scores.values()) and c == min(k for k, v in scores.items()
                                                           if v == scores[c])
     test = rng.integers(0, 90, (20, 16))
@@ -279,5 +287,100 @@ def test_choose_c_uses_the_training_set_only():
     b = bc._classify(fvs, labels, test[::-1], rng.integers(0, 2, 20), params, 0, None,
                      (0.001, 0.1))
     assert a["c"] == b["c"] and a["cv_accuracy"] == b["cv_accuracy"]
+    assert a["c_search"] == b["c_search"] and a["c_search"]["grid"] == [0.001, 0.1]
     fixed = bc._classify(fvs, labels, test, rng.integers(0, 2, 20), params, 0, 0.5)
-    assert fixed["c"] == 0.5 and "cv_accuracy" not in fixed
+    assert fixed["c"] == 0.5 and "cv_accuracy" not in fixed and "c_search" not in fixed
+
+
+# -- C beyond the grid -------------------------------------------------------------------
+def many_weak_features(n, seed, num_fields=40, informative=8, shift=0.3):
+    """n FVs of 4K features, two balanced classes: `informative` features carry
+    a small class shift (+-shift standard deviations), the rest are noise. The
+    best linear rule is the class-mean difference, which a small C approaches
+    (every sample a margin violator: w ~ C * sum y x); a large C fits the noise
+    features, so the best C lies far below 0.01."""
+    rng = np.random.default_rng(seed)
+    labels = np.tile([0, 1], n // 2)
+    x = rng.normal(0, 1, (n, 4 * num_fields))
+    x[:, :informative] += shift * (2 * labels[:, None] - 1)
+    return np.round(100 + 20 * x).astype(np.int64), labels
+
+
+def correlated_features(n, seed):
+    """n FVs of 4 features, two balanced classes told apart only by x0 - x1: both
+    carry a shared component 30 times their difference's noise, x0 adds +-6 by
+    class. The class means differ in x0 alone, which a small C follows
+    (chance); a large C finds x0 - x1 (every sample right)."""
+    rng = np.random.default_rng(seed)
+    labels = np.tile([0, 1], n // 2)
+    shared = rng.normal(0, 30, n)
+    x = np.stack([shared + 6 * (2 * labels - 1) + rng.normal(0, 1, n),
+                  shared + rng.normal(0, 1, n), rng.normal(0, 10, n), rng.normal(0, 10, n)], 1)
+    return np.round(200 + x).astype(np.int64), labels
+
+
+def _held_out_accuracy(fvs, labels, test, params, c):
+    from brfcore.model import train_classifier
+    return float(np.mean(train_classifier(fvs, labels, params, c=c).predict_float(test[0])
+                         == test[1]))
+
+
+def test_choose_c_extends_the_grid_down_to_a_best_c_below_it():
+    """On many weak features the best C lies below the grid (0.01, 0.1): the
+    grid alone (the old choice, here bounds equal to the grid) takes its lower
+    edge 0.01; the search goes down by decades to a C whose neighbours both
+    score no better, and that C is also better on fresh samples."""
+    from brfcore import CoreParams
+    params = CoreParams(num_fields=40)
+    fvs, labels = many_weak_features(450, seed=3)
+    old, old_scores, old_search = bc.choose_c(fvs, labels, params, 0, grid=(0.01, 0.1),
+                                              bounds=(0.01, 0.1))
+    assert old == 0.01 and old_search == {"grid": [0.01, 0.1], "added": [],
+                                          "bound_hit": "lower"}
+    c, scores, search = bc.choose_c(fvs, labels, params, 0, grid=(0.01, 0.1))
+    assert c <= 0.001 and search["bound_hit"] is None, (c, scores, search)
+    assert search["added"][0] == 0.001 and set(scores) == {0.01, 0.1, *search["added"]}
+    assert scores[_decade(c, 10)] <= scores[c] and scores[_decade(c, 0.1)] <= scores[c]
+    assert scores[c] >= scores[0.01] + 0.02, scores
+    fresh = many_weak_features(4000, seed=103)
+    assert (_held_out_accuracy(fvs, labels, fresh, params, c)
+            >= _held_out_accuracy(fvs, labels, fresh, params, 0.01) + 0.02)
+    # a lower bound stops the search, and says so
+    c, scores, search = bc.choose_c(fvs, labels, params, 0, grid=(0.01, 0.1),
+                                    bounds=(0.001, 1.0))
+    assert c == 0.001 and search == {"grid": [0.01, 0.1], "added": [0.001],
+                                     "bound_hit": "lower"}
+
+
+def test_choose_c_extends_the_grid_up_to_a_best_c_above_it():
+    """Correlated features need a large C: from the grid (1e-4, 1e-3) the
+    search climbs by decades until the CV accuracy stops rising; an upper
+    bound stops it short, and says so."""
+    from brfcore import CoreParams
+    params = CoreParams(num_fields=1)
+    fvs, labels = correlated_features(120, seed=1)
+    c, scores, search = bc.choose_c(fvs, labels, params, 0, grid=(0.0001, 0.001))
+    assert c >= 0.1 and search["bound_hit"] is None, (c, scores, search)
+    assert search["added"] == [0.01, 0.1, 1.0, 10.0], search     # 1 and 10 tie at 1.0
+    assert scores[c] >= 0.95 and max(scores[0.0001], scores[0.001]) < 0.7, scores
+    assert scores[_decade(c, 10)] <= scores[c]
+    fresh = correlated_features(2000, seed=11)
+    assert _held_out_accuracy(fvs, labels, fresh, params, c) >= 0.95
+    assert _held_out_accuracy(fvs, labels, fresh, params, 0.001) < 0.7
+    c, scores, search = bc.choose_c(fvs, labels, params, 0, grid=(0.0001, 0.001),
+                                    bounds=(0.0001, 0.01))
+    assert c == 0.01 and search["bound_hit"] == "upper" and max(scores) == 0.01
+
+
+def _decade(c, factor):
+    return float(f"{c * factor:.3g}")
+
+
+def test_c_bounds_option():
+    args = bc.add_arguments(__import__("argparse").ArgumentParser()).parse_args(
+        ["--data", "d", "--c-bounds", "1e-5,10"])
+    assert args.c_bounds == [1e-5, 10.0]
+    for bad in ("1,0.1", "0,1", "1", "a,b"):
+        with pytest.raises(SystemExit):
+            bc.add_arguments(__import__("argparse").ArgumentParser()).parse_args(
+                ["--data", "d", "--c-bounds", bad])
