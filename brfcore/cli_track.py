@@ -7,9 +7,12 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["add_commands", "add_bench_arguments", "bench_from_args", "read_frames",
-           "parse_box", "write_boxes"]
+           "source_fps", "parse_box", "write_boxes", "VideoWriter"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
+DEFAULT_FPS = 25.0                      # of an annotated video made from a folder of frames
+VIDEO_HINT = ("a video file FFmpeg decodes (e.g. .mp4, .avi, .mkv, .mov) or a folder of "
+              f"frames ({', '.join(IMAGE_SUFFIXES)})")
 
 
 def parse_box(text):
@@ -24,9 +27,19 @@ def parse_box(text):
     return box
 
 
+def _pyav():
+    try:
+        import av                                         # noqa: F401  (imageio's plugin)
+    except ImportError:
+        raise OSError("reading or writing video needs PyAV (a dependency of brfcore: "
+                      "pip install av)") from None
+
+
 def read_frames(source):
-    """The frames of a folder of images (sorted by name) or of a video file
-    (whatever imageio can read), as 8-bit grey; a generator."""
+    """(frame count, generator of 8-bit grey frames) of a folder of images
+    (sorted by name) or of a video file (imageio's PyAV plugin: FFmpeg's
+    formats). OSError when the source cannot be read, naming it and what
+    would do."""
     from .model.images import to_grey
     source = Path(source)
     if source.is_dir():
@@ -37,12 +50,99 @@ def read_frames(source):
         return len(files), (to_grey(imread(p)) for p in files)
     if not source.is_file():
         raise OSError(f"{source}: no such file or folder")
-    import imageio.v3 as iio
+    _pyav()
+    count = _video_frame_count(source)
+    return count, _video_frames(source, to_grey)
+
+
+def _cannot_read(source, err):
+    reason = getattr(err, "strerror", None) or str(err)       # FFmpeg's text, not its errno
+    return OSError(f"cannot read {source} as a video ({reason}); expected {VIDEO_HINT}")
+
+
+def _video_frame_count(source):
+    """Frames of the first video stream: the container's count, else its packets counted."""
+    import av
     try:
-        count = iio.improps(source).shape[0]
-    except Exception as e:                 # imageio raises many kinds for unknown formats
-        raise OSError(f"cannot read {source} as a video: {e}") from None
-    return count, (to_grey(f) for f in iio.imiter(source))
+        with av.open(str(source)) as container:
+            if not container.streams.video:
+                raise ValueError("no video stream")
+            stream = container.streams.video[0]
+            if stream.frames:
+                return int(stream.frames)
+            return sum(1 for packet in container.demux(stream) if packet.size)
+    except Exception as err:          # FFmpeg's errors are of many kinds (not all OSError)
+        raise _cannot_read(source, err) from None
+
+
+def _video_frames(source, to_grey):
+    import imageio.v3 as iio
+    n = 0
+    try:
+        for frame in iio.imiter(source, plugin="pyav"):
+            yield to_grey(frame)
+            n += 1
+    except Exception as err:
+        raise OSError(f"{source}: decoding failed at frame {n} ({type(err).__name__}: "
+                      f"{err})") from None
+
+
+def source_fps(source, default=DEFAULT_FPS):
+    """Frames per second of a video file (its stream's average rate), else `default`."""
+    source = Path(source)
+    if source.is_dir():
+        return float(default)
+    import av
+    try:
+        with av.open(str(source)) as container:
+            rate = container.streams.video[0].average_rate
+        return float(rate) if rate else float(default)
+    except Exception:
+        return float(default)
+
+
+class VideoWriter:
+    """RGB frames to a video file (imageio's PyAV plugin, H.264 in yuv420p, or
+    the container's codec for names other than .mp4/.mkv/.mov/.avi); odd
+    frame sizes are padded by one pixel at the right / bottom (4:2:0 video
+    needs even sizes). Opened on the first frame."""
+
+    CODECS = {".mp4": "libx264", ".mkv": "libx264", ".mov": "libx264", ".avi": "libx264",
+              ".webm": "libvpx-vp9"}
+
+    def __init__(self, path, fps=DEFAULT_FPS):
+        self.path, self.fps, self.frames, self._file = Path(path), float(fps), 0, None
+        if not self.fps > 0:
+            raise ValueError(f"fps = {fps}: allowed > 0")
+        if self.path.suffix.lower() not in self.CODECS:
+            raise ValueError(f"{self.path}: allowed a video name ending in "
+                             f"{', '.join(self.CODECS)}")
+        _pyav()
+
+    def write(self, rgb):
+        import imageio.v3 as iio
+        rgb = np.ascontiguousarray(rgb, np.uint8)
+        h, w = rgb.shape[:2]
+        rgb = np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+        if self._file is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = iio.imopen(self.path, "w", plugin="pyav")
+            self._file.init_video_stream(self.CODECS[self.path.suffix.lower()],
+                                         fps=self.fps,
+                                         pixel_format="yuv420p")
+        self._file.write_frame(rgb)
+        self.frames += 1
+
+    def close(self):
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 def write_boxes(path, boxes, lost):
@@ -105,35 +205,51 @@ def cmd_track(args):
     out_dir = Path(args.frames_out) if args.frames_out else None
     if out_dir:
         out_dir.mkdir(parents=True, exist_ok=True)
+    video = None
+    if args.video_out:
+        video = VideoWriter(args.video_out, args.fps or source_fps(args.source))
     progress = None if args.quiet else _Progress(count)
     tracker, boxes, lost = None, [], []
-    for n, frame in enumerate(frames):
-        if n >= count:
-            break
-        if tracker is None:
-            tracker = Tracker(args.box, backend=args.backend, params=params,
-                              dictionary=dictionary, config=TrackerConfig(), scores=args.scores)
-            boxes.append(tracker.start(frame))
-        else:
-            boxes.append(tracker.update(frame))
-        lost.append(tracker.lost)
-        if out_dir:
-            from skimage.io import imsave
-            imsave(out_dir / f"frame{n:05d}.png", _annotate(frame, boxes[-1], lost[-1]),
-                   check_contrast=False)
-        if progress:
-            progress(n + 1)
+    try:
+        for n, frame in enumerate(frames):
+            if n >= count:
+                break
+            if tracker is None:
+                tracker = Tracker(args.box, backend=args.backend, params=params,
+                                  dictionary=dictionary, config=TrackerConfig(),
+                                  scores=args.scores)
+                boxes.append(tracker.start(frame))
+            else:
+                boxes.append(tracker.update(frame))
+            lost.append(tracker.lost)
+            if out_dir or video:
+                annotated = _annotate(frame, boxes[-1], lost[-1])
+            if out_dir:
+                from skimage.io import imsave
+                imsave(out_dir / f"frame{n:05d}.png", annotated, check_contrast=False)
+            if video:
+                video.write(annotated)
+            if progress:
+                progress(n + 1)
+    finally:
+        if video:
+            video.close()
     if tracker is None:
         raise ValueError(f"{args.source}: no frame")
     write_boxes(args.output, np.array(boxes), np.array(lost))
+    wrote = [f"annotated frames in {out_dir}"] if out_dir else []
+    if video:
+        wrote.append(f"annotated video {video.path} ({video.frames} frames, "
+                     f"{video.fps:g} fps)")
     print(f"wrote {args.output}: {len(boxes)} frames, {len(args.box)} target(s)"
-          + (f"; annotated frames in {out_dir}" if out_dir else ""))
+          + "".join(f"; {w}" for w in wrote))
     return 0
 
 
 def add_commands(subparsers):
     p = subparsers.add_parser("track", help="track boxes through a video or a folder of frames")
-    p.add_argument("source", help="a folder of frames (sorted by name) or a video file")
+    p.add_argument("source", help="a folder of frames (sorted by name) or a video file "
+                                  "(whatever FFmpeg decodes: .mp4, .avi, .mkv, ...)")
     p.add_argument("--box", type=parse_box, action="append", required=True,
                    metavar="x,y,w,h",
                    help="the target's box on the first frame (top-left corner, size, pixels); "
@@ -142,6 +258,11 @@ def add_commands(subparsers):
                    help="boxes file: MILTrack rows x,y,w,h (per target) or, for .csv, "
                         "frame,target,x,y,w,h,lost")
     p.add_argument("--frames-out", metavar="DIR", help="write annotated PNG frames there")
+    p.add_argument("--video-out", metavar="FILE",
+                   help="write an annotated video (.mp4, .mkv, .mov, .avi: H.264; .webm: VP9)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of --video-out (default: the source video's, "
+                        f"{DEFAULT_FPS:g} for a folder)")
     p.add_argument("--backend", default="model",
                    choices=("model", "amaranth", "icarus", "verilator"))
     p.add_argument("--scores", choices=("core", "host"), default="core",
