@@ -95,7 +95,7 @@ DEFAULT_TRAIN = 1000
 DEFAULT_TEST = 1000
 DEFAULT_PATCHES = 100_000
 DEFAULT_FOLDS = 4
-C_GRID = (0.0001, 0.001, 0.01, 0.1, 1.0)  # the SVM's C is chosen from these ...
+C_GRID = (0.0001, 0.001, 0.01, 0.1)       # the SVM's C is chosen from these ...
 CV_FOLDS = 3                              # ... by 3-fold CV on the training set;
 C_BOUNDS = (1e-6, 100.0)                  # a best C on the grid's edge extends it by
                                           # decades that way, within these bounds
