@@ -313,7 +313,7 @@ def choose_c(fvs, labels, params, seed, grid=C_GRID, folds=CV_FOLDS, bounds=C_BO
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.model_selection import StratifiedKFold
     from .model import train_classifier
-    grid = sorted(float(c) for c in grid)
+    grid = sorted({float(c) for c in grid})
     low, high = (float(b) for b in bounds)
     if not grid or grid[0] <= 0:
         raise ValueError(f"grid = {grid}: allowed one or more C > 0")
@@ -518,7 +518,7 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
                "details": {"cifar10": details},
                "settings": {"patch_size": PATCH_SIZE, "ks": ks, "patches": patches,
                             "seed": seed, "c": "cv" if c is None else c,
-                            "c_grid": sorted(float(g) for g in c_grid),
+                            "c_grid": sorted({float(g) for g in c_grid}),
                             "c_bounds": [float(b) for b in c_bounds], "cv_folds": CV_FOLDS,
                             "classifier": "model.classify.train_classifier (LinearSVC, "
                                           f"C = {_c_text(c, c_grid, c_bounds)}, "

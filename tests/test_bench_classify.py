@@ -277,9 +277,10 @@ def test_choose_c_uses_the_training_set_only():
     params = CoreParams(num_fields=4)
     labels = np.repeat([0, 1], 30)
     fvs = rng.integers(0, 50, (60, 16)) + 40 * labels[:, None] * (np.arange(16) < 2)
-    c, scores, search = bc.choose_c(fvs, labels, params, seed=0, grid=(0.001, 0.1, 10.0),
+    c, scores, search = bc.choose_c(fvs, labels, params, seed=0, grid=(0.1, 0.001, 10.0, 0.1),
                                     bounds=(0.001, 10.0))
-    assert set(scores) == {0.001, 0.1, 10.0} and search["added"] == []
+    assert list(scores) == [0.001, 0.1, 10.0] and search["grid"] == [0.001, 0.1, 10.0]
+    assert search["added"] == []
     assert scores[c] == max(scores.values()) and c == min(k for k, v in scores.items()
                                                           if v == scores[c])
     test = rng.integers(0, 90, (20, 16))
