@@ -39,7 +39,7 @@ def read_frames(source):
     """(frame count, generator of 8-bit grey frames) of a folder of images
     (sorted by name) or of a video file (imageio's PyAV plugin: FFmpeg's
     formats). OSError when the source cannot be read, naming it and what
-    would do."""
+    can be read."""
     from .model.images import to_grey
     source = Path(source)
     if source.is_dir():
@@ -102,10 +102,10 @@ def source_fps(source, default=DEFAULT_FPS):
 
 
 class VideoWriter:
-    """RGB frames to a video file (imageio's PyAV plugin, H.264 in yuv420p, or
-    the container's codec for names other than .mp4/.mkv/.mov/.avi); odd
-    frame sizes are padded by one pixel at the right / bottom (4:2:0 video
-    needs even sizes). Opened on the first frame."""
+    """RGB frames to a video file through imageio's PyAV plugin: H.264 for
+    .mp4, .mkv, .mov and .avi, VP9 for .webm, both 4:2:0 (yuv420p), so odd
+    frame sizes are padded by one pixel at the right / bottom; other names are
+    refused. The file is opened on the first frame."""
 
     CODECS = {".mp4": "libx264", ".mkv": "libx264", ".mov": "libx264", ".avi": "libx264",
               ".webm": "libvpx-vp9"}
