@@ -166,23 +166,12 @@ class TrackerConfig:
     class_weight      "balanced": the two classes weigh the same in the SVM's loss
                       (25 positives against ~3,000 negatives); "sample": every
                       sample the same (the negatives dominate)
-    projection        what min_score bounds: "decision", the SVM's decision value
-                      w.x + b; "distance", the signed distance of the FV to the
-                      hyperplane (w.x + b) / |w| (on standardized FVs)
-    estimate          the new centre from the kept cluster: "mean" of its target
-                      pixels (the paper's "average pixels location"), "weighted"
-                      by score - min_score, or the "peak" window's
     train_every       train on every n-th frame only (the paper: "periodically")
     normalize         FVs scaled to unit length (L2) before standardization: the
                       SVM and the detection see the FV's direction, not its
                       overall activity (the core's dot product, divided by |FV|)
     history           samples of the last `history` accepted trainings kept and
                       trained on with the current frame's (and the first's)
-    first_weight      weight of the first frame's samples against the others
-    train_min_detections  train only when the kept cluster has this many target pixels
-    background_at     "last": background grid around the last position (as the
-                      requests are planned); "found": re-centred on the new one
-                      where its windows were requested
     """
     window: int = 16
     target_shift: int = 2
@@ -199,53 +188,54 @@ class TrackerConfig:
     units: str = "window"
     keep_first: bool = True
     class_weight: str = "balanced"
-    projection: str = "distance"
-    estimate: str = "mean"
     train_every: int = 5
     normalize: bool = True
     history: int = 4
-    first_weight: float = 1.0
-    train_min_detections: int = 0
-    background_at: str = "last"
 
     def __post_init__(self):
-        if self.units not in ("frame", "window"):
-            raise ValueError(f"units = {self.units!r}: allowed 'frame' (pixels of the video) "
-                             f"or 'window' (pixels of the {self.window} x {self.window} grid)")
+        def integer(name, low):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer "
+                                 f">= {low}")
+
+        def choice(name, allowed):
+            value = getattr(self, name)
+            if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
+                raise ValueError(f"{name} = {value!r}: allowed "
+                                 f"{' or '.join(map(repr, allowed))}")
+
+        def real(name, allowed, test):
+            value = getattr(self, name)
+            number = isinstance(value, (int, float, np.integer, np.floating)) and \
+                not isinstance(value, bool) and bool(np.isfinite(value))
+            if not (number and test(value)):
+                raise ValueError(f"{name} = {value!r} is out of range: allowed {allowed}")
+
         for name in ("window", "search", "first_iterations", "iterations", "min_detections",
                      "max_components", "train_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
-        for name in ("history", "train_min_detections"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 0")
-        if not self.first_weight >= 0:
-            raise ValueError(f"first_weight = {self.first_weight} is out of range: allowed >= 0")
-        if self.background_at not in ("last", "found"):
-            raise ValueError(f"background_at = {self.background_at!r}: allowed 'last' or 'found'")
+            integer(name, 1)
+        integer("target_shift", 0)
+        integer("history", 0)
+        integer("margin", 2)                    # a patch reaches 2 pixels beyond its pixel
         if self.window % 2:
-            raise ValueError(f"window = {self.window} must be even (four equal quadrants)")
-        if not isinstance(self.target_shift, int) or self.target_shift < 0:
-            raise ValueError(f"target_shift = {self.target_shift!r}: allowed an integer >= 0")
-        shifts = tuple(self.background_shifts)
-        if not shifts or any(not isinstance(s, int) or s <= self.target_shift for s in shifts):
-            raise ValueError(f"background_shifts = {shifts!r}: allowed integers larger than "
-                             f"target_shift = {self.target_shift}")
-        object.__setattr__(self, "background_shifts", shifts)
-        for name, allowed in (("class_weight", ("balanced", "sample")),
-                              ("projection", ("decision", "distance")),
-                              ("estimate", ("mean", "weighted", "peak"))):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} = {getattr(self, name)!r}: allowed "
-                                 f"{', '.join(map(repr, allowed))}")
-        if not 0 < self.min_projection <= 1:
-            raise ValueError(f"min_projection = {self.min_projection} is out of range: "
-                             f"allowed 0 < p <= 1")
-        if self.margin < 2:
-            raise ValueError(f"margin = {self.margin} is out of range: allowed >= 2 (a patch "
-                             f"reaches 2 pixels beyond its pixel)")
+            raise ValueError(f"window = {self.window} must be even (four equal quadrants): "
+                             f"allowed an even integer >= 2")
+        shifts = self.background_shifts
+        shifts = tuple(shifts) if isinstance(shifts, (tuple, list, np.ndarray)) else ()
+        if not shifts or any(isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                             or v <= self.target_shift for v in shifts):
+            raise ValueError(f"background_shifts = {self.background_shifts!r}: allowed a "
+                             f"non-empty sequence of integers larger than target_shift = "
+                             f"{self.target_shift}")
+        object.__setattr__(self, "background_shifts", tuple(int(v) for v in shifts))
+        real("min_projection", "0 < min_projection <= 1", lambda v: 0 < v <= 1)
+        real("min_score", "a finite number", lambda v: True)
+        real("regularization", "a finite number > 0", lambda v: v > 0)
+        choice("units", ("window", "frame"))
+        choice("class_weight", ("balanced", "sample"))
+        choice("keep_first", (True, False))
+        choice("normalize", (True, False))
 
 
 def default_track_params(num_targets=1):
@@ -374,6 +364,18 @@ class TargetState:
     def centre(self):
         x, y, w, h = self.box
         return np.array([y + h / 2, x + w / 2])             # (row, col)
+
+
+@dataclass
+class _Frame:
+    """One core call's result and each of its FVs' divisor (_lengths)."""
+    result: object
+    lengths: np.ndarray
+
+    def features(self, rows):
+        """The FVs of `rows` as the SVM sees them (before standardization):
+        as counted, or scaled to unit length (normalize)."""
+        return self.result.fvs[rows].astype(np.float64) / self.lengths[rows, None]
 
 
 @dataclass
@@ -537,29 +539,27 @@ class Tracker:
             coefs[j] = np.clip(np.round(w * scale), -c_hi - 1, c_hi)
             bias[j] = np.clip(np.round(b * scale), -b_hi - 1, b_hi)
             scales[j] = scale
-        self.classifier_bias = bias
         return QuantizedClassifier(coefs, bias, np.arange(rows)), scales
 
-    def _features(self, fvs):
-        """FVs as the SVM sees them (before standardization): as counted, or
-        scaled to unit length (normalize)."""
-        x = np.asarray(fvs, np.float64)
-        if self.config.normalize:
-            x = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1.0)
-        return x
+    def _lengths(self, fvs):
+        """Each FV's divisor: its length (L2, at least 1) with normalize, else 1."""
+        if not self.config.normalize:
+            return np.ones(len(fvs))
+        return np.maximum(np.linalg.norm(np.asarray(fvs, np.float64), axis=1), 1.0)
 
-    def _scores(self, j, target, result, rows):
+    def _scores(self, j, target, frame, rows):
+        """Window `rows`' decision values w.x + b (x: the FV over its length,
+        standardized): from the core's likelihoods, or on the host (scores="host")."""
         if self.scores == "host":
-            x = (self._features(result.fvs[rows]) - target.mean) / target.std
+            x = (frame.features(rows) - target.mean) / target.std
             return x @ target.w + target.b
         scale = self.classifier_scales[j]
-        value = result.likelihoods[rows, j] / scale
+        value = frame.result.likelihoods[rows, j] / scale
         if not self.config.normalize:
             return value
         # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
-        bias = self.classifier_bias[j] / scale
-        norm = np.maximum(np.linalg.norm(result.fvs[rows].astype(np.float64), axis=1), 1.0)
-        return (value - bias) / norm + bias
+        bias = self.core.classifier.bias[j] / scale
+        return (value - bias) / frame.lengths[rows] + bias
 
     # one frame ---------------------------------------------------------------------------------
     def _step(self, frame, first):
@@ -580,26 +580,26 @@ class Tracker:
         if result.errors.any():
             bad = int(np.flatnonzero(result.errors)[0])
             raise RuntimeError(f"the core refused request {bad}: error {result.errors[bad]}")
+        frame = _Frame(result, self._lengths(result.fvs))
         for j, (target, plan) in enumerate(zip(self.targets, plans)):
             rows = np.arange(spans[j], spans[j + 1])
             if first:
-                self._train(target, plan, result.fvs[rows], (0.0, 0.0), first=True)
+                self._train(target, plan, frame, rows, (0.0, 0.0), first=True)
                 continue
-            found = self._detect(j, target, plan, result, rows)
-            if found is not None and self.frame_index % self.config.train_every == 0 \
-                    and target.detections >= self.config.train_min_detections:
-                self._train(target, plan, result.fvs[rows], found, first=False)
+            found = self._detect(j, target, plan, frame, rows)
+            if found is not None and self.frame_index % self.config.train_every == 0:
+                self._train(target, plan, frame, rows, found, first=False)
         return self.boxes
 
-    def _detect(self, j, target, plan, result, rows):
-        """Move the target to its kept cluster's mean; the rounded offset, or None if lost."""
+    def _detect(self, j, target, plan, frame, rows):
+        """Move the target to its kept cluster's mean; the offset, or None if lost.
+        A window is a target pixel when its FV's signed distance to the
+        hyperplane, (w.x + b) / |w|, is at least min_score."""
         c = self.config
-        scores = self._scores(j, target, result, rows[plan.search])
-        if c.projection == "distance":
-            scores = scores / max(np.linalg.norm(target.w), 1e-12)
+        scores = self._scores(j, target, frame, rows[plan.search])
+        scores = scores / max(np.linalg.norm(target.w), 1e-12)
         hit = scores >= c.min_score
         points = plan.offsets[plan.search][hit].astype(np.float64)
-        scores = scores[hit]
         keep, target.components = cluster_detections(points, (0.0, 0.0),
                                                      max_components=c.max_components)
         target.detections = int(keep.sum())
@@ -607,19 +607,13 @@ class Tracker:
             target.lost = True
             return None
         target.lost = False
-        if c.estimate == "mean":
-            dr, dc = points[keep].mean(axis=0)
-        elif c.estimate == "weighted":
-            wt = scores[keep] - c.min_score + 1e-9
-            dr, dc = (points[keep] * wt[:, None]).sum(axis=0) / wt.sum()
-        else:
-            dr, dc = points[keep][np.argmax(scores[keep])]
+        dr, dc = points[keep].mean(axis=0)
         sy, sx = target.scale
         target.box[0] += dc / sx
         target.box[1] += dr / sy
         return dr, dc
 
-    def _train(self, target, plan, fvs, at, *, first):
+    def _train(self, target, plan, frame, rows, at, *, first):
         """Train on the target crops around the (fractional) grid offset `at`
         and the background grid windows off them. A crop shifted by (dy, dx)
         (config units) sits at at + (dy * uy, dx * ux) grid pixels, between four
@@ -647,22 +641,10 @@ class Tracker:
         lo_c, hi_c = np.floor(fc.min()), np.ceil(fc.max())
         near = (plan.offsets[:, 0] >= lo_r) & (plan.offsets[:, 0] <= hi_r) & \
                (plan.offsets[:, 1] >= lo_c) & (plan.offsets[:, 1] <= hi_c)
-        background = plan.background
-        if c.background_at == "found" and not first:
-            # the background grid re-centred on the new position where its
-            # windows were requested, on the last position where they were not
-            sh = np.round(at).astype(int)
-            gr, gc = self._grid_offsets(target)[3]
-            background = np.zeros(len(plan.offsets), bool)
-            for a in gr:
-                for b in gc:
-                    n = index.get((a + sh[0], b + sh[1]), index.get((a, b)))
-                    if n is not None:
-                        background[n] = True
-        neg = np.flatnonzero(background & ~near)
+        neg = np.flatnonzero(plan.background & ~near)
         if not len(neg):
             return
-        x = self._features(np.concatenate([fvs[pos], fvs[neg]]))
+        x = frame.features(rows[np.r_[pos, neg]])
         y = np.r_[np.ones(len(pos)), -np.ones(len(neg))]
         weights = np.r_[[share[n] for n in pos], np.ones(len(neg))]
         if first or target.w is None:
@@ -674,8 +656,7 @@ class Tracker:
             target.memory = (xs, y, weights)
             target.recent = []
         else:
-            sets = [(m[0], m[1], m[2] * c.first_weight)] if c.keep_first and \
-                (m := target.memory) is not None else []
+            sets = [target.memory] if c.keep_first and target.memory is not None else []
             sets += list(target.recent) + [current]
             xs, y, weights = (np.concatenate(parts) for parts in zip(*sets))
         w, b = fit_svm(xs, y, target.w, target.b,

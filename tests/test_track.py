@@ -192,11 +192,25 @@ def test_refusals():
         Tracker([[0, 0, 10, 10]] * 3, params=CoreParams(num_classes=2))
     with pytest.raises(ValueError, match="window = 15 must be even"):
         TrackerConfig(window=15)
-    with pytest.raises(ValueError, match="background_shifts"):
-        TrackerConfig(background_shifts=(1, 5))
-    for name in ("class_weight", "projection", "estimate"):
-        with pytest.raises(ValueError, match=name):
-            TrackerConfig(**{name: "nonsense"})
+    for value in ((1, 5), (), (3.5,), 7):
+        with pytest.raises(ValueError, match=r"background_shifts.*allowed.*larger than "
+                                             r"target_shift = 2"):
+            TrackerConfig(background_shifts=value)
+    # every option's wrong values are refused, naming the allowed range
+    wrong = {"window": (0, -2, 8.0, True), "search": (0, 1.5), "first_iterations": (0, None),
+             "iterations": (0, -1), "min_detections": (0,), "max_components": (0,),
+             "train_every": (0, 2.0), "target_shift": (-1, 0.5), "history": (-1, 1.0, False),
+             "margin": (1, 0), "min_projection": (0, 1.5, float("nan"), "0.9"),
+             "min_score": (float("inf"), float("nan"), None), "regularization": (0, -0.1, None),
+             "units": ("pixels", None), "class_weight": ("nonsense",),
+             "keep_first": (1, "yes", None), "normalize": (0, "no", None)}
+    assert set(wrong) | {"background_shifts"} == set(TrackerConfig.__dataclass_fields__)
+    for name, values in wrong.items():
+        for value in values:
+            with pytest.raises(ValueError, match=rf"^{name} = .*allowed"):
+                TrackerConfig(**{name: value})
+    for name in ("normalize", "keep_first"):                # both values are allowed
+        assert getattr(TrackerConfig(**{name: False}), name) is False
     tracker = Tracker([[0, 0, 10, 10]])
     with pytest.raises(RuntimeError, match="start"):
         tracker.update(np.zeros((40, 40), np.uint8))
@@ -275,12 +289,12 @@ def test_normalized_scores_agree_on_core_and_host(one_target):
     captured = {}
     detect = tracker._detect
 
-    def spy(j, target, plan, result, rows):           # before this frame's training
-        captured["core"] = tracker._scores(j, target, result, rows)
+    def spy(j, target, plan, frame, rows):            # before this frame's training
+        captured["core"] = tracker._scores(j, target, frame, rows)
         tracker.scores = "host"
-        captured["host"] = tracker._scores(j, target, result, rows)
+        captured["host"] = tracker._scores(j, target, frame, rows)
         tracker.scores = "core"
-        return detect(j, target, plan, result, rows)
+        return detect(j, target, plan, frame, rows)
     tracker._detect = spy
     tracker.update(clip[1])
     core, host = captured["core"], captured["host"]
