@@ -75,13 +75,14 @@ Measured (precision at 20 px, model backend; david / sylv (first 700 frames)
 / tiger1): the old defaults 0.71 / 0.87 / 0.17; history 4 alone 0.30 / 0.99
 / 0.93; normalize alone 0.28 / - / 0.89; both 1.0 / 0.99 / 0.93, and on full
 sequences dollar 1.0, faceocc 0.97, sylv 0.86. Tried and dropped (same
-subset): train_every 10 or 20 (david 0.16 / 0.04: it needs the updates),
-first_weight 3 (david 0.53), background grid re-centred on the new position
-(background_at="found": david 0.04 with normalize), estimate "weighted" or
-"peak" (under the oracle david's error 12.6 / 12.4 pixels against the mean's
-5.5). Honest caveat: the outcome is still sensitive, one bad frame can decide
-a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3 sylv 0.84
-and tiger1 0.52 (both with normalize, full sequences).
+subset; the options have since been removed): train_every 10 or 20 (david
+0.16 / 0.04: it needs the updates), the first frame's samples weighted 3
+(david 0.53), background grid re-centred on the new position (david 0.04
+with normalize), the new centre as the score-weighted mean or the peak
+window (under the oracle david's error 12.6 / 12.4 pixels against the
+mean's 5.5). Honest caveat: the outcome is still sensitive, one bad frame
+can decide a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3
+sylv 0.84 and tiger1 0.52 (both with normalize, full sequences).
 Full bench with these defaults (`brfcore bench tracking`, model backend, all
 frames; precision at 20 px / mean centre error in pixels): david 1.0 / 7.3,
 dollar 1.0 / 9.1, faceocc 0.97 / 8.4, sylv 0.86 / 11.4, tiger1 0.93 / 7.7,
@@ -92,6 +93,38 @@ toy turning and changing scale, which the fixed-size box does not follow).
 Tried on sylv with normalize and history 4, all worse: regularization 0.1
 (0.64), the background grid re-centred on the new position (0.66),
 train_every 3 (0.49).
+
+Why sylv drifts. The per-frame errors and frames of sylv: the box
+slides towards the hand that holds the toy (always at its right or top
+right, so inside every target crop, the first frame's too) and, when the toy
+swings away from the hand (frames 830-865, 895-940, 1065-1160), stays on
+the hand and arm, 30-50 pixels off (38 of the 269 annotated frames beyond 20
+pixels, 36 of them after frame 800). It is the labels, not the detector:
+with the positives placed at the true position on the training frames (an
+oracle, diagnosis only) sylv reaches 0.948 (mean error 5.95 pixels), and
+over frames 0-440 the tracker's own estimate leans 3.8 pixels right (to the
+hand) on average against 0.3 under the oracle: each training's positives
+carry a little more hand, the detections reach further over it, the next
+estimate leans further. On tiger1 the oracle gives 0.90: its misses are lost
+frames (blur, no window at 0.1), not labels. Tried against the lean, full
+sequences (precision at 20 px; all dropped):
+    the new centre as the score-weighted mean of the kept cluster: sylv 0.87,
+        tiger1 0.27, david 0.39;
+    a mean shift (score-weighted, +-3 grid pixels) from the cluster's mean:
+        sylv 0.78, tiger1 0.41, david 0.76;
+    the interquartile mean of the kept cluster (per axis, robust to a tail
+        over the hand): sylv 0.58;
+    training only when the AIC picks one cluster (an unambiguous frame):
+        sylv 0.76, tiger1 0.92; the due training deferred to the next such
+        frame: sylv 0.62 (sylv needs its updates);
+    the first frame's hyperplane (the only one trained on right labels) as a
+        check: the new centre (and label) the mean of the kept windows it
+        also detects, when at least 2: sylv 0.89 (lean 0.6 pixels), tiger1
+        0.94, but david 0.30 (its face changes: the first hyperplane finds
+        few windows and pulls to them); only the label so placed (the box at
+        the cluster's mean): sylv 0.71.
+None keeps all five: the tracker is a feedback loop in which one different
+label early on changes a whole sequence (cf. history 3 / 8 above).
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
