@@ -75,13 +75,14 @@ Measured (precision at 20 px, model backend; david / sylv (first 700 frames)
 / tiger1): the old defaults 0.71 / 0.87 / 0.17; history 4 alone 0.30 / 0.99
 / 0.93; normalize alone 0.28 / - / 0.89; both 1.0 / 0.99 / 0.93, and on full
 sequences dollar 1.0, faceocc 0.97, sylv 0.86. Tried and dropped (same
-subset): train_every 10 or 20 (david 0.16 / 0.04: it needs the updates),
-first_weight 3 (david 0.53), background grid re-centred on the new position
-(background_at="found": david 0.04 with normalize), estimate "weighted" or
-"peak" (under the oracle david's error 12.6 / 12.4 pixels against the mean's
-5.5). Honest caveat: the outcome is still sensitive, one bad frame can decide
-a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3 sylv 0.84
-and tiger1 0.52 (both with normalize, full sequences).
+subset; the options have since been removed): train_every 10 or 20 (david
+0.16 / 0.04: it needs the updates), the first frame's samples weighted 3
+(david 0.53), background grid re-centred on the new position (david 0.04
+with normalize), the new centre as the score-weighted mean or the peak
+window (under the oracle david's error 12.6 / 12.4 pixels against the
+mean's 5.5). Honest caveat: the outcome is still sensitive, one bad frame
+can decide a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3
+sylv 0.84 and tiger1 0.52 (both with normalize, full sequences).
 Full bench with these defaults (`brfcore bench tracking`, model backend, all
 frames; precision at 20 px / mean centre error in pixels): david 1.0 / 7.3,
 dollar 1.0 / 9.1, faceocc 0.97 / 8.4, sylv 0.86 / 11.4, tiger1 0.93 / 7.7,
@@ -92,6 +93,38 @@ toy turning and changing scale, which the fixed-size box does not follow).
 Tried on sylv with normalize and history 4, all worse: regularization 0.1
 (0.64), the background grid re-centred on the new position (0.66),
 train_every 3 (0.49).
+
+Why sylv drifts. The per-frame errors and frames of sylv: the box
+slides towards the hand that holds the toy (always at its right or top
+right, so inside every target crop, the first frame's too) and, when the toy
+swings away from the hand (frames 830-865, 895-940, 1065-1160), stays on
+the hand and arm, 30-50 pixels off (38 of the 269 annotated frames beyond 20
+pixels, 36 of them after frame 800). It is the labels, not the detector:
+with the positives placed at the true position on the training frames (an
+oracle, diagnosis only) sylv reaches 0.948 (mean error 5.95 pixels), and
+over frames 0-440 the tracker's own estimate leans 3.8 pixels right (to the
+hand) on average against 0.3 under the oracle: each training's positives
+carry a little more hand, the detections reach further over it, the next
+estimate leans further. On tiger1 the oracle gives 0.90: its misses are lost
+frames (blur, no window at 0.1), not labels. Tried against the lean, full
+sequences (precision at 20 px; all dropped):
+    the new centre as the score-weighted mean of the kept cluster: sylv 0.87,
+        tiger1 0.27, david 0.39;
+    a mean shift (score-weighted, +-3 grid pixels) from the cluster's mean:
+        sylv 0.78, tiger1 0.41, david 0.76;
+    the interquartile mean of the kept cluster (per axis, robust to a tail
+        over the hand): sylv 0.58;
+    training only when the AIC picks one cluster (an unambiguous frame):
+        sylv 0.76, tiger1 0.92; the due training deferred to the next such
+        frame: sylv 0.62 (sylv needs its updates);
+    the first frame's hyperplane (the only one trained on right labels) as a
+        check: the new centre (and label) the mean of the kept windows it
+        also detects, when at least 2: sylv 0.89 (lean 0.6 pixels), tiger1
+        0.94, but david 0.30 (its face changes: the first hyperplane finds
+        few windows and pulls to them); only the label so placed (the box at
+        the cluster's mean): sylv 0.71.
+None keeps all five: the tracker is a feedback loop in which one different
+label early on changes a whole sequence (cf. history 3 / 8 above).
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
@@ -166,23 +199,12 @@ class TrackerConfig:
     class_weight      "balanced": the two classes weigh the same in the SVM's loss
                       (25 positives against ~3,000 negatives); "sample": every
                       sample the same (the negatives dominate)
-    projection        what min_score bounds: "decision", the SVM's decision value
-                      w.x + b; "distance", the signed distance of the FV to the
-                      hyperplane (w.x + b) / |w| (on standardized FVs)
-    estimate          the new centre from the kept cluster: "mean" of its target
-                      pixels (the paper's "average pixels location"), "weighted"
-                      by score - min_score, or the "peak" window's
     train_every       train on every n-th frame only (the paper: "periodically")
     normalize         FVs scaled to unit length (L2) before standardization: the
                       SVM and the detection see the FV's direction, not its
                       overall activity (the core's dot product, divided by |FV|)
     history           samples of the last `history` accepted trainings kept and
                       trained on with the current frame's (and the first's)
-    first_weight      weight of the first frame's samples against the others
-    train_min_detections  train only when the kept cluster has this many target pixels
-    background_at     "last": background grid around the last position (as the
-                      requests are planned); "found": re-centred on the new one
-                      where its windows were requested
     """
     window: int = 16
     target_shift: int = 2
@@ -199,53 +221,54 @@ class TrackerConfig:
     units: str = "window"
     keep_first: bool = True
     class_weight: str = "balanced"
-    projection: str = "distance"
-    estimate: str = "mean"
     train_every: int = 5
     normalize: bool = True
     history: int = 4
-    first_weight: float = 1.0
-    train_min_detections: int = 0
-    background_at: str = "last"
 
     def __post_init__(self):
-        if self.units not in ("frame", "window"):
-            raise ValueError(f"units = {self.units!r}: allowed 'frame' (pixels of the video) "
-                             f"or 'window' (pixels of the {self.window} x {self.window} grid)")
+        def integer(name, low):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer "
+                                 f">= {low}")
+
+        def choice(name, allowed):
+            value = getattr(self, name)
+            if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
+                raise ValueError(f"{name} = {value!r}: allowed "
+                                 f"{' or '.join(map(repr, allowed))}")
+
+        def real(name, allowed, test):
+            value = getattr(self, name)
+            number = isinstance(value, (int, float, np.integer, np.floating)) and \
+                not isinstance(value, bool) and bool(np.isfinite(value))
+            if not (number and test(value)):
+                raise ValueError(f"{name} = {value!r} is out of range: allowed {allowed}")
+
         for name in ("window", "search", "first_iterations", "iterations", "min_detections",
                      "max_components", "train_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
-        for name in ("history", "train_min_detections"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 0")
-        if not self.first_weight >= 0:
-            raise ValueError(f"first_weight = {self.first_weight} is out of range: allowed >= 0")
-        if self.background_at not in ("last", "found"):
-            raise ValueError(f"background_at = {self.background_at!r}: allowed 'last' or 'found'")
+            integer(name, 1)
+        integer("target_shift", 0)
+        integer("history", 0)
+        integer("margin", 2)                    # a patch reaches 2 pixels beyond its pixel
         if self.window % 2:
-            raise ValueError(f"window = {self.window} must be even (four equal quadrants)")
-        if not isinstance(self.target_shift, int) or self.target_shift < 0:
-            raise ValueError(f"target_shift = {self.target_shift!r}: allowed an integer >= 0")
-        shifts = tuple(self.background_shifts)
-        if not shifts or any(not isinstance(s, int) or s <= self.target_shift for s in shifts):
-            raise ValueError(f"background_shifts = {shifts!r}: allowed integers larger than "
-                             f"target_shift = {self.target_shift}")
-        object.__setattr__(self, "background_shifts", shifts)
-        for name, allowed in (("class_weight", ("balanced", "sample")),
-                              ("projection", ("decision", "distance")),
-                              ("estimate", ("mean", "weighted", "peak"))):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} = {getattr(self, name)!r}: allowed "
-                                 f"{', '.join(map(repr, allowed))}")
-        if not 0 < self.min_projection <= 1:
-            raise ValueError(f"min_projection = {self.min_projection} is out of range: "
-                             f"allowed 0 < p <= 1")
-        if self.margin < 2:
-            raise ValueError(f"margin = {self.margin} is out of range: allowed >= 2 (a patch "
-                             f"reaches 2 pixels beyond its pixel)")
+            raise ValueError(f"window = {self.window} must be even (four equal quadrants): "
+                             f"allowed an even integer >= 2")
+        shifts = self.background_shifts
+        shifts = tuple(shifts) if isinstance(shifts, (tuple, list, np.ndarray)) else ()
+        if not shifts or any(isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                             or v <= self.target_shift for v in shifts):
+            raise ValueError(f"background_shifts = {self.background_shifts!r}: allowed a "
+                             f"non-empty sequence of integers larger than target_shift = "
+                             f"{self.target_shift}")
+        object.__setattr__(self, "background_shifts", tuple(int(v) for v in shifts))
+        real("min_projection", "0 < min_projection <= 1", lambda v: 0 < v <= 1)
+        real("min_score", "a finite number", lambda v: True)
+        real("regularization", "a finite number > 0", lambda v: v > 0)
+        choice("units", ("window", "frame"))
+        choice("class_weight", ("balanced", "sample"))
+        choice("keep_first", (True, False))
+        choice("normalize", (True, False))
 
 
 def default_track_params(num_targets=1):
@@ -374,6 +397,18 @@ class TargetState:
     def centre(self):
         x, y, w, h = self.box
         return np.array([y + h / 2, x + w / 2])             # (row, col)
+
+
+@dataclass
+class _Frame:
+    """One core call's result and each of its FVs' divisor (_lengths)."""
+    result: object
+    lengths: np.ndarray
+
+    def features(self, rows):
+        """The FVs of `rows` as the SVM sees them (before standardization):
+        as counted, or scaled to unit length (normalize)."""
+        return self.result.fvs[rows].astype(np.float64) / self.lengths[rows, None]
 
 
 @dataclass
@@ -537,29 +572,27 @@ class Tracker:
             coefs[j] = np.clip(np.round(w * scale), -c_hi - 1, c_hi)
             bias[j] = np.clip(np.round(b * scale), -b_hi - 1, b_hi)
             scales[j] = scale
-        self.classifier_bias = bias
         return QuantizedClassifier(coefs, bias, np.arange(rows)), scales
 
-    def _features(self, fvs):
-        """FVs as the SVM sees them (before standardization): as counted, or
-        scaled to unit length (normalize)."""
-        x = np.asarray(fvs, np.float64)
-        if self.config.normalize:
-            x = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1.0)
-        return x
+    def _lengths(self, fvs):
+        """Each FV's divisor: its length (L2, at least 1) with normalize, else 1."""
+        if not self.config.normalize:
+            return np.ones(len(fvs))
+        return np.maximum(np.linalg.norm(np.asarray(fvs, np.float64), axis=1), 1.0)
 
-    def _scores(self, j, target, result, rows):
+    def _scores(self, j, target, frame, rows):
+        """Window `rows`' decision values w.x + b (x: the FV over its length,
+        standardized): from the core's likelihoods, or on the host (scores="host")."""
         if self.scores == "host":
-            x = (self._features(result.fvs[rows]) - target.mean) / target.std
+            x = (frame.features(rows) - target.mean) / target.std
             return x @ target.w + target.b
         scale = self.classifier_scales[j]
-        value = result.likelihoods[rows, j] / scale
+        value = frame.result.likelihoods[rows, j] / scale
         if not self.config.normalize:
             return value
         # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
-        bias = self.classifier_bias[j] / scale
-        norm = np.maximum(np.linalg.norm(result.fvs[rows].astype(np.float64), axis=1), 1.0)
-        return (value - bias) / norm + bias
+        bias = self.core.classifier.bias[j] / scale
+        return (value - bias) / frame.lengths[rows] + bias
 
     # one frame ---------------------------------------------------------------------------------
     def _step(self, frame, first):
@@ -580,26 +613,26 @@ class Tracker:
         if result.errors.any():
             bad = int(np.flatnonzero(result.errors)[0])
             raise RuntimeError(f"the core refused request {bad}: error {result.errors[bad]}")
+        frame = _Frame(result, self._lengths(result.fvs))
         for j, (target, plan) in enumerate(zip(self.targets, plans)):
             rows = np.arange(spans[j], spans[j + 1])
             if first:
-                self._train(target, plan, result.fvs[rows], (0.0, 0.0), first=True)
+                self._train(target, plan, frame, rows, (0.0, 0.0), first=True)
                 continue
-            found = self._detect(j, target, plan, result, rows)
-            if found is not None and self.frame_index % self.config.train_every == 0 \
-                    and target.detections >= self.config.train_min_detections:
-                self._train(target, plan, result.fvs[rows], found, first=False)
+            found = self._detect(j, target, plan, frame, rows)
+            if found is not None and self.frame_index % self.config.train_every == 0:
+                self._train(target, plan, frame, rows, found, first=False)
         return self.boxes
 
-    def _detect(self, j, target, plan, result, rows):
-        """Move the target to its kept cluster's mean; the rounded offset, or None if lost."""
+    def _detect(self, j, target, plan, frame, rows):
+        """Move the target to its kept cluster's mean; the offset, or None if lost.
+        A window is a target pixel when its FV's signed distance to the
+        hyperplane, (w.x + b) / |w|, is at least min_score."""
         c = self.config
-        scores = self._scores(j, target, result, rows[plan.search])
-        if c.projection == "distance":
-            scores = scores / max(np.linalg.norm(target.w), 1e-12)
+        scores = self._scores(j, target, frame, rows[plan.search])
+        scores = scores / max(np.linalg.norm(target.w), 1e-12)
         hit = scores >= c.min_score
         points = plan.offsets[plan.search][hit].astype(np.float64)
-        scores = scores[hit]
         keep, target.components = cluster_detections(points, (0.0, 0.0),
                                                      max_components=c.max_components)
         target.detections = int(keep.sum())
@@ -607,19 +640,13 @@ class Tracker:
             target.lost = True
             return None
         target.lost = False
-        if c.estimate == "mean":
-            dr, dc = points[keep].mean(axis=0)
-        elif c.estimate == "weighted":
-            wt = scores[keep] - c.min_score + 1e-9
-            dr, dc = (points[keep] * wt[:, None]).sum(axis=0) / wt.sum()
-        else:
-            dr, dc = points[keep][np.argmax(scores[keep])]
+        dr, dc = points[keep].mean(axis=0)
         sy, sx = target.scale
         target.box[0] += dc / sx
         target.box[1] += dr / sy
         return dr, dc
 
-    def _train(self, target, plan, fvs, at, *, first):
+    def _train(self, target, plan, frame, rows, at, *, first):
         """Train on the target crops around the (fractional) grid offset `at`
         and the background grid windows off them. A crop shifted by (dy, dx)
         (config units) sits at at + (dy * uy, dx * ux) grid pixels, between four
@@ -647,22 +674,10 @@ class Tracker:
         lo_c, hi_c = np.floor(fc.min()), np.ceil(fc.max())
         near = (plan.offsets[:, 0] >= lo_r) & (plan.offsets[:, 0] <= hi_r) & \
                (plan.offsets[:, 1] >= lo_c) & (plan.offsets[:, 1] <= hi_c)
-        background = plan.background
-        if c.background_at == "found" and not first:
-            # the background grid re-centred on the new position where its
-            # windows were requested, on the last position where they were not
-            sh = np.round(at).astype(int)
-            gr, gc = self._grid_offsets(target)[3]
-            background = np.zeros(len(plan.offsets), bool)
-            for a in gr:
-                for b in gc:
-                    n = index.get((a + sh[0], b + sh[1]), index.get((a, b)))
-                    if n is not None:
-                        background[n] = True
-        neg = np.flatnonzero(background & ~near)
+        neg = np.flatnonzero(plan.background & ~near)
         if not len(neg):
             return
-        x = self._features(np.concatenate([fvs[pos], fvs[neg]]))
+        x = frame.features(rows[np.r_[pos, neg]])
         y = np.r_[np.ones(len(pos)), -np.ones(len(neg))]
         weights = np.r_[[share[n] for n in pos], np.ones(len(neg))]
         if first or target.w is None:
@@ -674,8 +689,7 @@ class Tracker:
             target.memory = (xs, y, weights)
             target.recent = []
         else:
-            sets = [(m[0], m[1], m[2] * c.first_weight)] if c.keep_first and \
-                (m := target.memory) is not None else []
+            sets = [target.memory] if c.keep_first and target.memory is not None else []
             sets += list(target.recent) + [current]
             xs, y, weights = (np.concatenate(parts) for parts in zip(*sets))
         w, b = fit_svm(xs, y, target.w, target.b,
