@@ -155,18 +155,23 @@ class Detector(JsonFile):
     def num_fields(self):
         return self.dictionary.num_fields
 
+    def window_side(self, scale):
+        """Side of the windows of scale factor `scale` in mode "windows" (one
+        frame): round(window / scale), at least 2."""
+        return max(2, int(round(self.window / scale)))
+
     def core_params(self, shapes=(), *, base=None):
         """CoreParams that fit this detector and frames of `shapes` (rows,
-        cols): `base` (default CoreParams()) with K, W, J = 2 and the class
-        matrix widths of the detector, its frame and request limits raised
-        where the frames or windows need more."""
+        cols): `base` (default CoreParams()) with K, W, at least J = 2 and the
+        class matrix widths of the detector, its frame and request limits
+        raised where the frames or the windows of either mode need more."""
         base = CoreParams() if base is None else base
         rows = max([base.max_height] + [s[0] for s in shapes])
         cols = max([base.max_width] + [s[1] for s in shapes])
-        side = max([self.window] + [int(round(self.window / s)) for s in self.scales])
+        side = max([self.window] + [self.window_side(s) for s in self.scales])
         quadrant = max(base.max_quadrant, (side + 1) // 2)
         return base.replace(num_fields=self.num_fields, patch_size=self.dictionary.patch_size,
-                            num_classes=max(2, min(base.num_classes, 256)),
+                            num_classes=max(2, base.num_classes),     # replace() checks it
                             coef_bits=self.coef_bits, bias_bits=self.bias_bits,
                             sparsity=self.sparsity, max_width=cols, max_height=rows,
                             max_quadrant=quadrant, band_lines=None,
@@ -285,7 +290,7 @@ def scale_plan(shape, detector, *, image_scale=1.0, mode="frames"):
         factor = np.array([fs[0] / h, fs[1] / w])
         rects, boxes, scales, areas = [], [], [], []
         for s in detector.scales:
-            add(fs, factor, max(2, int(round(w0 / s))), max(1, int(round(detector.step / s))), s)
+            add(fs, factor, detector.window_side(s), max(1, int(round(detector.step / s))), s)
             rects.append(plan.requests.pop())
             boxes.append(plan.boxes.pop())
             scales.append(plan.scales.pop())
@@ -488,7 +493,22 @@ def _crop(image, top, left, side, out_side):
     return np.clip(np.round(out * 255), 0, 255).astype(np.uint8)
 
 
+def _degrade(image, rng, noise=0.0, contrast=1.0):
+    """A uint8 image with its contrast about its mean scaled by a random
+    factor contrast..1 and Gaussian noise of 0..`noise` grey levels added
+    (a darker or flatter, noisier shot); unchanged, no draw, at 0 and 1."""
+    if noise <= 0 and contrast >= 1:
+        return image
+    out = image.astype(float)
+    if contrast < 1:
+        out = out.mean() + rng.uniform(contrast, 1.0) * (out - out.mean())
+    if noise > 0:
+        out = out + rng.normal(0, rng.uniform(0, noise), out.shape)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
 def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=0.0,
+                      contrast=1.0, crop_noise=False, zoom=(0.9, 1.1), angle=12.0, shift=2.0,
                       seed=0):
     """(images (N, window + 4, window + 4) uint8, labels (N,)): augmented LFW
     faces (label 1) and LFW non-faces plus random crops of NEGATIVE_IMAGES
@@ -508,25 +528,28 @@ def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGE
         images.append(_warp(face, side))
         images.append(_warp(face, side, mirror=True))
         for _ in range(copies - 2):
-            images.append(_warp(face, side, zoom=rng.uniform(0.9, 1.1),
-                                angle=rng.uniform(-12, 12), shift=rng.uniform(-2, 2, 2),
-                                mirror=bool(rng.integers(2)),
-                                noise=rng.uniform(0, noise) if noise else 0.0, rng=rng))
+            images.append(_degrade(_warp(face, side, zoom=rng.uniform(*zoom),
+                                         angle=rng.uniform(-angle, angle),
+                                         shift=rng.uniform(-shift, shift, 2),
+                                         mirror=bool(rng.integers(2)),
+                                         noise=rng.uniform(0, noise) if noise else 0.0,
+                                         rng=rng), rng, contrast=contrast))
     labels += [1] * len(images)
     for other in others:
         for mirror in (False, True):
             for _ in range(2):
-                images.append(_warp(other, side, zoom=rng.uniform(0.9, 1.1),
-                                    angle=rng.uniform(-12, 12), mirror=mirror,
-                                    noise=rng.uniform(0, noise) if noise else 0.0,
-                                    rng=rng))
+                images.append(_degrade(_warp(other, side, zoom=rng.uniform(0.9, 1.1),
+                                             angle=rng.uniform(-12, 12), mirror=mirror,
+                                             noise=rng.uniform(0, noise) if noise else 0.0,
+                                             rng=rng), rng, contrast=contrast))
     pictures = [bundled_image(n) for n in negatives]
     for n in range(crops):
         pic = pictures[n % len(pictures)]
         big = min(pic.shape) - 1
         s = int(rng.integers(window // 2, max(window // 2 + 1, min(4 * window, big))))
         top, left = rng.integers(0, pic.shape[0] - s + 1), rng.integers(0, pic.shape[1] - s + 1)
-        images.append(_crop(pic, top, left, s, side))
+        images.append(_degrade(_crop(pic, top, left, s, side), rng,
+                               noise=noise if crop_noise else 0.0, contrast=contrast))
     labels += [0] * (len(images) - len(labels))
     return np.stack(images), np.array(labels, np.int64)
 
@@ -557,9 +580,13 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     from .images import bundled_image
     start = time.perf_counter()
     dictionary.check(params)
-    params = params.replace(num_classes=max(2, params.num_classes),
-                            max_quadrant=max(params.max_quadrant, (window + 1) // 2),
-                            band_lines=None, fv_bits=None)
+    feature_len = 4 * dictionary.num_fields
+    plan = Detector(dictionary, QuantizedClassifier(np.zeros((2, feature_len), np.int64),
+                                                    np.zeros(2, np.int64), np.array([0, 1])),
+                    1.0, window=window, scales=tuple(scales), step=step, threshold=threshold,
+                    overlap=overlap, coef_bits=params.coef_bits, bias_bits=params.bias_bits,
+                    sparsity=params.sparsity)          # the search plan, not yet a classifier
+    params = plan.core_params(base=params)
     images, labels = face_training_set(window, copies=copies, crops=crops,
                                        negatives=negatives, noise=noise, seed=seed)
     fvs = _fvs(images, dictionary, params)
@@ -568,21 +595,19 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     log = verbose or (lambda msg: None)
     log(f"training set: {report['positives']} faces, {report['negatives']} non-faces "
         f"({time.perf_counter() - start:.1f} s)")
-    pictures = [bundled_image(n) for n in negatives]
+    windows = _window_fvs(plan, [bundled_image(n) for n in negatives], params) \
+        if hard_rounds > 0 else []
     detector = None
     for round_ in range(hard_rounds + 1):
         training = _train_quiet(fvs, labels, params, c, seed)
-        detector = Detector(dictionary, training.quantized, _score_scale(training.quantized,
-                                                                         training),
-                            window=window, scales=tuple(scales), step=step,
-                            threshold=threshold, overlap=overlap, coef_bits=params.coef_bits,
-                            bias_bits=params.bias_bits, sparsity=params.sparsity)
+        detector = replace(plan, classifier=training.quantized,
+                           score_scale=_score_scale(training.quantized, training))
         acc = training.accuracy(fvs, labels)
         log(f"round {round_}: training accuracy {acc['accuracy_quantized']:.4f} "
             f"({time.perf_counter() - start:.1f} s)")
         if round_ == hard_rounds:
             break
-        hard = _hard_negatives(detector, pictures, params, hard_per_image)
+        hard = _hard_negatives(detector, windows, hard_per_image, feature_len)
         report["hard_negatives"].append(int(len(hard)))
         log(f"round {round_}: {len(hard)} hard negatives")
         if not len(hard):
@@ -607,20 +632,31 @@ def _train_quiet(fvs, labels, params, c, seed):
         return train_classifier(fvs, labels, params, c=c, max_iter=1000, seed=seed)
 
 
-def _hard_negatives(detector, pictures, params, per_image):
-    """FVs of the highest-scoring windows (margin > -1) of face-free images,
-    at every scale, from the core (model backend)."""
+def _window_fvs(detector, pictures, params):
+    """FVs of every window of each picture at every scale of `detector`, from
+    one model core (one process() call per picture). The dictionary does not
+    change between rounds of hard-negative mining, so neither do these: each
+    round only scores them again (_hard_negatives)."""
+    shapes = {fs for pic in pictures for fs in scale_plan(pic.shape, detector).frames}
+    core = detector.open("model", detector.core_params(sorted(shapes), base=params))
+    dtype = np.min_scalar_type(params.fv_max)
     out = []
     for pic in pictures:
-        shapes = [(int(round(pic.shape[0] * s)), int(round(pic.shape[1] * s)))
-                  for s in detector.scales]
-        core = detector.open("model", detector.core_params(shapes, base=params))
         _, (score, _, _, fvs) = detect_many(core, detector, [pic], return_windows=True,
                                             nms=False, threshold=np.inf, want_fv=True)[0]
+        out.append(fvs[np.isfinite(score)].astype(dtype))       # windows without an error
+    return out
+
+
+def _hard_negatives(detector, windows, per_image, feature_len):
+    """FVs of the highest-scoring windows (margin > -1) of each face-free
+    image (`windows`: _window_fvs of each), by the margins of `detector`."""
+    out = [np.zeros((0, feature_len), np.int64)]
+    for fvs in windows:
+        score = margins(detector, detector.classifier.likelihoods(fvs))
         top = np.argsort(-score, kind="stable")[:per_image]
-        top = top[score[top] > -1.0]
-        out.append(fvs[top])
-    return np.concatenate(out) if out else np.zeros((0, params.feature_len), np.int64)
+        out.append(fvs[top[score[top] > -1.0]].astype(np.int64))
+    return np.concatenate(out)
 
 
 def train_face_detector(dictionary, params, *, window=32, seed=0):
