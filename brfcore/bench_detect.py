@@ -19,7 +19,7 @@ sequences are 75 x 97 and 116 x 146 boxes, heads with hair):
               min_neighbor_number = 1, 2, 3, 4, 6, 8, 12, 16, and a box scores
               the largest number it survives; its operating point is
               scikit-image's default, 4. Its frames per second are those of
-              that one run.
+              the run with 4 (one of the eight).
 
 Scoring is the paper's conservative criterion (model.detect.precision_recall):
 a detection is correct if its centre falls inside the true box; a face is
@@ -45,9 +45,9 @@ DEFAULT_IMAGE_SCALE = 0.5
 
 def read_sequence(folder, name):
     """[(frame number, uint8 image, true box (1, 4) inclusive r0, c0, r1, c1)]
-    of the annotated ground-truth rows of sequence `name` in MILTrack layout."""
-    from PIL import Image
-    from .model.images import to_grey
+    of the annotated ground-truth rows of sequence `name` in MILTrack layout,
+    as the tracking benchmark reads it (bench_track.load_sequence)."""
+    from .bench_track import load_sequence
     root = Path(folder) / name
     frames_file, gt_file = root / f"{name}_frames.txt", root / f"{name}_gt.txt"
     for path in (frames_file, gt_file, root / "imgs"):
@@ -57,19 +57,13 @@ def read_sequence(folder, name):
                                     f"S/S_gt.txt, S/imgs/imgNNNNN.png; see "
                                     f"../shared/data/README.md)")
     try:
-        first, _ = (int(v) for v in frames_file.read_text().split(",")[:2])
-        rows = [[float(v) for v in line.split(",")] for line in
-                gt_file.read_text().splitlines() if line.strip()]
+        first = int(frames_file.read_text().split(",")[0])
+        seq = load_sequence(root)
     except ValueError as e:
         raise ValueError(f"{root}: not MILTrack ground truth ({e})") from None
-    out = []
-    for i, (x, y, w, h) in enumerate(rows):
-        if x == y == w == h == 0:
-            continue
-        path = root / "imgs" / f"img{first + i:05d}.png"
-        with Image.open(path) as img:
-            grey = to_grey(np.asarray(img.convert("L")))
-        out.append((first + i, grey, np.array([[y, x, y + h - 1, x + w - 1]])))
+    out = [(first + i, frame, np.array([[y, x, y + h - 1, x + w - 1]]))
+           for i, (frame, (x, y, w, h)) in enumerate(zip(seq["frames"], seq["gt"]))
+           if not x == y == w == h == 0]
     if not out:
         raise ValueError(f"{gt_file} has no annotated row")
     return out
@@ -81,19 +75,26 @@ def _cascade():
     return Cascade(lbp_frontal_face_cascade_filename())
 
 
-def cascade_detections(cascade, image, min_size, max_size, neighbours=NEIGHBOURS):
-    """(boxes (N, 4) inclusive corners, scores (N,)): the cascade's boxes over
-    the runs with each min_neighbor_number, scored by the largest it survives."""
-    best = {}
+def cascade_detections(cascade, image, min_size, max_size, neighbours=NEIGHBOURS,
+                       timed=DEFAULT_NEIGHBOURS):
+    """(boxes (N, 4) inclusive corners, scores (N,), seconds): the cascade's
+    boxes over the runs with each min_neighbor_number, scored by the largest
+    it survives; seconds, what the run with min_neighbor_number = `timed`
+    (the operating point) took."""
+    best, seconds = {}, 0.0
     for m in neighbours:
-        for d in cascade.detect_multi_scale(image, scale_factor=1.2, step_ratio=1,
-                                            min_size=(min_size, min_size),
-                                            max_size=(max_size, max_size),
-                                            min_neighbor_number=m):
+        t = time.perf_counter()
+        found = cascade.detect_multi_scale(image, scale_factor=1.2, step_ratio=1,
+                                           min_size=(min_size, min_size),
+                                           max_size=(max_size, max_size),
+                                           min_neighbor_number=m)
+        if m == timed:
+            seconds = time.perf_counter() - t
+        for d in found:
             key = (d["r"], d["c"], d["r"] + d["height"] - 1, d["c"] + d["width"] - 1)
             best[key] = max(best.get(key, 0), m)
     boxes = np.array(list(best), np.int64).reshape(-1, 4)
-    return boxes, np.array(list(best.values()), float)
+    return boxes, np.array(list(best.values()), float), seconds
 
 
 def _point(curve, threshold):
@@ -151,20 +152,15 @@ def run(data_dir, *, detector=None, sequences=SEQUENCES, backend="model",
         for name, items in data.items():
             ours, theirs = [], []
             t_ours = t_peer = 0.0
-            for number, image, truth in items:
+            for _, image, truth in items:
                 t = time.perf_counter()
                 found = detect(core, detector, image, image_scale=image_scale, mode=mode,
                                threshold=-np.inf)
                 t_ours += time.perf_counter() - t
                 ours.append((found.boxes, found.scores, truth))
                 if peer:
-                    t = time.perf_counter()
-                    cascade.detect_multi_scale(image, scale_factor=1.2, step_ratio=1,
-                                               min_size=(small, small),
-                                               max_size=(large, large),
-                                               min_neighbor_number=DEFAULT_NEIGHBOURS)
-                    t_peer += time.perf_counter() - t
-                    boxes, scores = cascade_detections(cascade, image, small, large)
+                    boxes, scores, seconds = cascade_detections(cascade, image, small, large)
+                    t_peer += seconds
                     theirs.append((boxes, scores, truth))
             row = {}
             row["brfcore"], curves[(name, "brfcore")] = _summary(

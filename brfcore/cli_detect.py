@@ -13,7 +13,6 @@ def _detector(path):
 
 
 def cmd_detect(args):
-    import numpy as np
     from .cli import load_image
     from .model.detect import detect, scale_plan
     detector = _detector(args.detector)
@@ -39,7 +38,7 @@ def cmd_detect(args):
             print(f"  {b['r0']} {b['c0']} {b['r1']} {b['c1']} {b['score']:.3f}")
         if args.out:
             print(f"wrote {args.out}")
-    return 0 if np.all(np.isfinite(found.scores)) else 1
+    return 0
 
 
 def draw_detections(path, image, found, truths=()):
