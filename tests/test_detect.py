@@ -94,14 +94,30 @@ def test_scale_plan_frames_and_windows(bundled):
     assert sides == [27, 32, 40, 53]
 
 
-def test_windows_mode_margin_is_area_normalized(bundled):
-    """An FV a times larger (a window a times the area) gets the same margin."""
+def test_windows_mode_margin_is_area_normalized(bundled, astronaut):
+    """An FV a times larger (a window a times the area) gets the same margin;
+    and detect() in mode "windows" normalizes each window by its own area:
+    its 32-pixel windows (scale 1, area 1) score as mode "frames" scores its
+    scale-1 frame (the same frame), its 53-pixel ones by their area."""
     rng = np.random.default_rng(0)
     fv = rng.integers(0, 120, (5, bundled.classifier.coefs.shape[1]))
     lk = bundled.classifier.likelihoods(fv)
     lk4 = bundled.classifier.likelihoods(4 * fv)
     assert margins(bundled, lk4, np.full(5, 4.0)) == pytest.approx(margins(bundled, lk))
-    assert margins(bundled, lk, np.ones(5)) == pytest.approx(margins(bundled, lk))
+    image = astronaut[::4, ::4]                                   # 128 x 128
+    core = bundled.open("model", bundled.core_params([(160, 160)]))
+    (w_score, w_boxes, w_scales, _), (f_score, f_boxes, f_scales, _) = [
+        detect(core, bundled, image, mode=mode, threshold=-np.inf, nms=False,
+               return_windows=True)[1] for mode in ("windows", "frames")]
+    assert np.array_equal(w_boxes[w_scales == 1.0], f_boxes[f_scales == 1.0])
+    assert w_score[w_scales == 1.0] == pytest.approx(f_score[f_scales == 1.0])
+    plan = scale_plan(image.shape, bundled, mode="windows")
+    raw = margins(bundled, core.process([image], plan.requests)[0].likelihoods)
+    zero = margins(bundled, bundled.classifier.likelihoods(np.zeros((1, fv.shape[1]))))[0]
+    large = w_scales == 0.6                                       # 53-pixel windows
+    assert large.sum() == len(sliding_windows((128, 128), 53, 13))
+    assert w_score[large] == pytest.approx((raw[large] - zero) * (32 / 53) ** 2 + zero)
+    assert not np.allclose(w_score[large], raw[large])
 
 
 def test_bundled_detector_finds_the_astronaut(bundled, astronaut):
