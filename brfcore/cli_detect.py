@@ -115,12 +115,13 @@ def add_commands(sub):
     p.add_argument("--fields", type=int, default=200, help="K of the dictionary")
     p.add_argument("--copies", type=int, default=40, help="augmented copies of each face")
     p.add_argument("--crops", type=int, default=4000, help="random face-free crops")
-    p.add_argument("--noise", type=float, default=0.0,
-                   help="Gaussian noise (grey levels, up to) on the augmented faces")
+    p.add_argument("--noise", type=float, default=4.0,
+                   help="Gaussian noise (grey levels, up to) on the augmented faces, the LFW "
+                        "non-faces and the random crops")
     p.add_argument("--hard-rounds", type=int, default=3, help="hard-negative mining rounds")
     p.add_argument("--hard-per-image", type=int, default=150,
                    help="hard negatives per face-free image and round, at most")
-    p.add_argument("--c", type=float, default=0.01, help="the SVM's C")
+    p.add_argument("--c", type=float, default=0.1, help="the SVM's C")
     p.add_argument("--threshold", type=float, default=0.0, help="the detection margin")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=cmd_train_detector)

@@ -29,14 +29,24 @@ measures both.
 
 Training (`train_detector`): scikit-image's LFW subset (100 faces, 100
 non-faces, 25 x 25). The faces are augmented with shifted, rotated, scaled and
-mirrored copies, as the paper did for its crossroads; the negatives are the
-LFW non-faces, random crops of the bundled face-free images
-(NEGATIVE_IMAGES), and, over `hard_rounds` rounds, hard negatives: the
-windows of those images that the detector of the previous round scores
-highest, taken from the FVs the core returns for them. Each training image
-is warped to the window plus a margin of 2 pixels and pooled as the one
-request of its inner window, so every PFV of it sees real pixels, as in a
-frame. The classifier is the project's linear SVM (model.classify).
+mirrored copies, as the paper did for its crossroads, and with Gaussian noise
+of up to 4 grey levels; the negatives are the LFW non-faces, random crops of
+the bundled face-free images (NEGATIVE_IMAGES), both with the same noise, and,
+over `hard_rounds` rounds, hard negatives: the windows that the detector of
+the previous round scores highest, taken from the FVs the core returns for
+the face-free pictures (NEGATIVE_IMAGES, MINING_FILES and a degraded copy of
+each: lower contrast, more noise). Each training image is warped to the
+window plus a margin of 2 pixels and pooled as the one request of its inner
+window, so every PFV of it sees real pixels, as in a frame. The classifier is
+the project's linear SVM (model.classify).
+
+Why `david` was hard (brfcore bench detect): its faces scored fine, but the
+windows on David's plaid shirt, on flat dark or over-exposed walls scored
+higher than many faces. Training had clean (noise-free) faces and clean
+negatives, and no frame-like flat noisy regions; the noise on faces and
+negatives alike, the degraded mining copies and the scenes of MINING_FILES
+(C = 0.1 for the larger negative set) took david's AP from 0.33 to about
+0.5 with faceocc's kept.
 
 Scoring (`centre_hits`, `precision_recall`): the paper's conservative
 criterion. A detection is correct if its centre falls inside a true object;
@@ -55,7 +65,8 @@ from .extract import ActivationTable, extract_pfv
 from .fileformat import JsonFile, read_document
 from .pool import pool_features
 
-__all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "sliding_windows",
+__all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "MINING_FILES",
+           "sliding_windows",
            "scale_plan", "detect", "detect_many", "non_maximum_suppression",
            "train_detector", "train_face_detector", "face_training_set", "default_detector",
            "centre_hits", "precision_recall", "average_precision"]
@@ -71,6 +82,14 @@ MARGIN = 2                      # pixels of context around a training window
 NEGATIVE_IMAGES = ("coffee", "chelsea", "coins", "moon", "page", "text", "brick", "grass",
                    "gravel", "rocket", "hubble_deep_field", "immunohistochemistry", "cell",
                    "clock", "china", "flower")
+# More face-free pictures that scikit-image ships (files of skimage.data, read
+# as they are): scenes and shapes, a source of hard negatives only.
+MINING_FILES = ("motorcycle_left.png", "motorcycle_right.png", "chessboard_GRAY.png",
+                "horse.png", "logo.png")
+# Hard negatives are also mined from a degraded copy of each picture: contrast
+# scaled by 0.3..1 and Gaussian noise of up to 6 grey levels (dark, flat,
+# noisy regions of a real frame, which clean pictures lack).
+DEGRADED_CONTRAST, DEGRADED_NOISE = 0.3, 6.0
 
 
 def sliding_windows(shape, window, step):
@@ -223,8 +242,9 @@ def default_detector():
     """The bundled face detector (brfcore/data/face_detector.json): K = 200
     (a dictionary learned by model.learn with its defaults, seed 0), made by
     `brfcore train-detector` with its defaults (train_detector's: 40 copies
-    of each face, 4,000 random crops, 3 rounds of up to 150 hard negatives
-    per image, C = 0.01)."""
+    of each face, 4,000 random crops, noise of up to 4 grey levels, 3 rounds
+    of up to 150 hard negatives per picture of NEGATIVE_IMAGES, MINING_FILES
+    and their degraded copies, C = 0.1)."""
     from importlib import resources
     text = resources.files("brfcore").joinpath("data/face_detector.json").read_text()
     return Detector.from_json(text)
@@ -515,8 +535,11 @@ def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGE
     (label 0; crops of the bundled images named in `negatives`). Each face
     gives `copies` copies: the face and its mirror image, then random zoom
     0.9..1.1, rotation -12..12 degrees, shift -2..2 pixels, mirrored or not,
-    and Gaussian noise of 0..`noise` grey levels (default none: noise 4 did
-    not help on the benchmark); the LFW non-faces likewise."""
+    and Gaussian noise of 0..`noise` grey levels; the LFW non-faces likewise,
+    and the crops too with `crop_noise`. `contrast` < 1 scales each image's
+    contrast by a random factor contrast..1 (did not help on the benchmark).
+    train_detector passes noise = 4 with crop_noise: faces and non-faces
+    equally noisy (noisy faces alone teach the SVM that noise is a face)."""
     from skimage.data import lfw_subset
     from .images import bundled_image
     rng = np.random.default_rng(seed)
@@ -570,14 +593,17 @@ def _score_scale(classifier, training):
 
 
 def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, step=8,
-                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=0.0,
-                   hard_rounds=3, hard_per_image=150, c=0.01, threshold=0.0, overlap=0.3,
-                   seed=0, verbose=None):
+                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=4.0,
+                   mining_files=MINING_FILES, degraded=True, hard_rounds=3,
+                   hard_per_image=150, c=0.1, threshold=0.0, overlap=0.3, seed=0,
+                   verbose=None):
     """A face Detector trained on the LFW subset (see the module docstring),
     and a report dict: sample counts, training accuracy, per-round hard
-    negatives. `params` gives K, W, the sparsity and the class matrix widths."""
+    negatives. `params` gives K, W, the sparsity and the class matrix widths.
+    Hard negatives come from the pictures of `negatives` and of
+    `mining_files` (skimage.data files) and, with `degraded`, a degraded copy
+    of each; the FVs of all their windows are extracted once, by one core."""
     import time
-    from .images import bundled_image
     start = time.perf_counter()
     dictionary.check(params)
     feature_len = 4 * dictionary.num_fields
@@ -588,15 +614,16 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
                     sparsity=params.sparsity)          # the search plan, not yet a classifier
     params = plan.core_params(base=params)
     images, labels = face_training_set(window, copies=copies, crops=crops,
-                                       negatives=negatives, noise=noise, seed=seed)
+                                       negatives=negatives, noise=noise, crop_noise=True,
+                                       seed=seed)
     fvs = _fvs(images, dictionary, params)
     report = {"positives": int(labels.sum()), "negatives": int((labels == 0).sum()),
               "hard_negatives": []}
     log = verbose or (lambda msg: None)
     log(f"training set: {report['positives']} faces, {report['negatives']} non-faces "
         f"({time.perf_counter() - start:.1f} s)")
-    windows = _window_fvs(plan, [bundled_image(n) for n in negatives], params) \
-        if hard_rounds > 0 else []
+    windows = _window_fvs(plan, _mining_pictures(negatives, mining_files, degraded, seed),
+                          params) if hard_rounds > 0 else []
     detector = None
     for round_ in range(hard_rounds + 1):
         training = _train_quiet(fvs, labels, params, c, seed)
@@ -617,7 +644,10 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     report.update(acc)
     report["seconds"] = round(time.perf_counter() - start, 1)
     meta = {"trained_on": "skimage.data.lfw_subset (augmented) + negatives of "
-                          + ", ".join(negatives),
+                          + ", ".join(negatives) + "; hard negatives also of "
+                          + ", ".join(mining_files)
+                          + (" and degraded copies" if degraded else ""),
+            "mining_files": list(mining_files), "degraded": degraded,
             "c": c, "copies": copies, "crops": crops, "noise": noise,
             "hard_rounds": hard_rounds,
             "hard_per_image": hard_per_image, "seed": seed, **report}
@@ -630,6 +660,24 @@ def _train_quiet(fvs, labels, params, c, seed):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         return train_classifier(fvs, labels, params, c=c, max_iter=1000, seed=seed)
+
+
+def _mining_pictures(negatives, files, degraded, seed):
+    """The face-free pictures of hard-negative mining: the bundled images named
+    in `negatives`, the skimage.data files named in `files`, and with
+    `degraded` a degraded copy of each (_degrade: DEGRADED_CONTRAST,
+    DEGRADED_NOISE)."""
+    from pathlib import Path
+    import skimage.data
+    from skimage.io import imread
+    from .images import bundled_image, to_grey
+    folder = Path(skimage.data.__file__).parent
+    pictures = [bundled_image(n) for n in negatives] + \
+        [to_grey(imread(folder / name)) for name in files]
+    if degraded:
+        rng = np.random.default_rng(seed + 1)
+        pictures += [_degrade(p, rng, DEGRADED_NOISE, DEGRADED_CONTRAST) for p in pictures]
+    return pictures
 
 
 def _window_fvs(detector, pictures, params):
