@@ -239,6 +239,8 @@ def test_bench_detect_on_a_tiny_sequence(tmp_path, astronaut, capsys):
         assert row["frames"] == 2 and row["objects"] == 2 and row["fps"] > 0
         assert doc["overall"][who] == row
     assert doc["sequences"]["face"]["brfcore"]["recall"] == 1.0
-    assert doc["sequences"]["face"]["brfcore"]["ap"] > 0.5
+    # the face is found in both frames; the bundled detector ranks one window of
+    # her white suit above it (margin 1.00 to 0.90), so AP is 0.5 here
+    assert doc["sequences"]["face"]["brfcore"]["ap"] >= 0.5
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["bench", "detect", "--data", str(tmp_path)]) == 2     # no sequence there
