@@ -29,14 +29,24 @@ measures both.
 
 Training (`train_detector`): scikit-image's LFW subset (100 faces, 100
 non-faces, 25 x 25). The faces are augmented with shifted, rotated, scaled and
-mirrored copies, as the paper did for its crossroads; the negatives are the
-LFW non-faces, random crops of the bundled face-free images
-(NEGATIVE_IMAGES), and, over `hard_rounds` rounds, hard negatives: the
-windows of those images that the detector of the previous round scores
-highest, taken from the FVs the core returns for them. Each training image
-is warped to the window plus a margin of 2 pixels and pooled as the one
-request of its inner window, so every PFV of it sees real pixels, as in a
-frame. The classifier is the project's linear SVM (model.classify).
+mirrored copies, as the paper did for its crossroads, and with Gaussian noise
+of up to 4 grey levels; the negatives are the LFW non-faces, random crops of
+the bundled face-free images (NEGATIVE_IMAGES), both with the same noise, and,
+over `hard_rounds` rounds, hard negatives: the windows that the detector of
+the previous round scores highest, taken from the FVs the core returns for
+the face-free pictures (NEGATIVE_IMAGES, MINING_FILES and a degraded copy of
+each: lower contrast, more noise). Each training image is warped to the
+window plus a margin of 2 pixels and pooled as the one request of its inner
+window, so every PFV of it sees real pixels, as in a frame. The classifier is
+the project's linear SVM (model.classify).
+
+Why `david` was hard (brfcore bench detect): its faces scored fine, but the
+windows on David's plaid shirt, on flat dark or over-exposed walls scored
+higher than many faces. Training had clean (noise-free) faces and clean
+negatives, and no frame-like flat noisy regions; the noise on faces and
+negatives alike, the degraded mining copies and the scenes of MINING_FILES
+(C = 0.1 for the larger negative set) took david's AP from 0.33 to about
+0.5 with faceocc's kept.
 
 Scoring (`centre_hits`, `precision_recall`): the paper's conservative
 criterion. A detection is correct if its centre falls inside a true object;
@@ -55,7 +65,8 @@ from .extract import ActivationTable, extract_pfv
 from .fileformat import JsonFile, read_document
 from .pool import pool_features
 
-__all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "sliding_windows",
+__all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "NEGATIVE_IMAGES", "MINING_FILES",
+           "sliding_windows",
            "scale_plan", "detect", "detect_many", "non_maximum_suppression",
            "train_detector", "train_face_detector", "face_training_set", "default_detector",
            "centre_hits", "precision_recall", "average_precision"]
@@ -71,6 +82,14 @@ MARGIN = 2                      # pixels of context around a training window
 NEGATIVE_IMAGES = ("coffee", "chelsea", "coins", "moon", "page", "text", "brick", "grass",
                    "gravel", "rocket", "hubble_deep_field", "immunohistochemistry", "cell",
                    "clock", "china", "flower")
+# More face-free pictures that scikit-image ships (files of skimage.data, read
+# as they are): scenes and shapes, a source of hard negatives only.
+MINING_FILES = ("motorcycle_left.png", "motorcycle_right.png", "chessboard_GRAY.png",
+                "horse.png", "logo.png")
+# Hard negatives are also mined from a degraded copy of each picture: contrast
+# scaled by 0.3..1 and Gaussian noise of up to 6 grey levels (dark, flat,
+# noisy regions of a real frame, which clean pictures lack).
+DEGRADED_CONTRAST, DEGRADED_NOISE = 0.3, 6.0
 
 
 def sliding_windows(shape, window, step):
@@ -155,18 +174,23 @@ class Detector(JsonFile):
     def num_fields(self):
         return self.dictionary.num_fields
 
+    def window_side(self, scale):
+        """Side of the windows of scale factor `scale` in mode "windows" (one
+        frame): round(window / scale), at least 2."""
+        return max(2, int(round(self.window / scale)))
+
     def core_params(self, shapes=(), *, base=None):
         """CoreParams that fit this detector and frames of `shapes` (rows,
-        cols): `base` (default CoreParams()) with K, W, J = 2 and the class
-        matrix widths of the detector, its frame and request limits raised
-        where the frames or windows need more."""
+        cols): `base` (default CoreParams()) with K, W, at least J = 2 and the
+        class matrix widths of the detector, its frame and request limits
+        raised where the frames or the windows of either mode need more."""
         base = CoreParams() if base is None else base
         rows = max([base.max_height] + [s[0] for s in shapes])
         cols = max([base.max_width] + [s[1] for s in shapes])
-        side = max([self.window] + [int(round(self.window / s)) for s in self.scales])
+        side = max([self.window] + [self.window_side(s) for s in self.scales])
         quadrant = max(base.max_quadrant, (side + 1) // 2)
         return base.replace(num_fields=self.num_fields, patch_size=self.dictionary.patch_size,
-                            num_classes=max(2, min(base.num_classes, 256)),
+                            num_classes=max(2, base.num_classes),     # replace() checks it
                             coef_bits=self.coef_bits, bias_bits=self.bias_bits,
                             sparsity=self.sparsity, max_width=cols, max_height=rows,
                             max_quadrant=quadrant, band_lines=None,
@@ -218,8 +242,9 @@ def default_detector():
     """The bundled face detector (brfcore/data/face_detector.json): K = 200
     (a dictionary learned by model.learn with its defaults, seed 0), made by
     `brfcore train-detector` with its defaults (train_detector's: 40 copies
-    of each face, 4,000 random crops, 3 rounds of up to 150 hard negatives
-    per image, C = 0.01)."""
+    of each face, 4,000 random crops, noise of up to 4 grey levels, 3 rounds
+    of up to 150 hard negatives per picture of NEGATIVE_IMAGES, MINING_FILES
+    and their degraded copies, C = 0.1)."""
     from importlib import resources
     text = resources.files("brfcore").joinpath("data/face_detector.json").read_text()
     return Detector.from_json(text)
@@ -285,7 +310,7 @@ def scale_plan(shape, detector, *, image_scale=1.0, mode="frames"):
         factor = np.array([fs[0] / h, fs[1] / w])
         rects, boxes, scales, areas = [], [], [], []
         for s in detector.scales:
-            add(fs, factor, max(2, int(round(w0 / s))), max(1, int(round(detector.step / s))), s)
+            add(fs, factor, detector.window_side(s), max(1, int(round(detector.step / s))), s)
             rects.append(plan.requests.pop())
             boxes.append(plan.boxes.pop())
             scales.append(plan.scales.pop())
@@ -488,15 +513,33 @@ def _crop(image, top, left, side, out_side):
     return np.clip(np.round(out * 255), 0, 255).astype(np.uint8)
 
 
+def _degrade(image, rng, noise=0.0, contrast=1.0):
+    """A uint8 image with its contrast about its mean scaled by a random
+    factor contrast..1 and Gaussian noise of 0..`noise` grey levels added
+    (a darker or flatter, noisier shot); unchanged, no draw, at 0 and 1."""
+    if noise <= 0 and contrast >= 1:
+        return image
+    out = image.astype(float)
+    if contrast < 1:
+        out = out.mean() + rng.uniform(contrast, 1.0) * (out - out.mean())
+    if noise > 0:
+        out = out + rng.normal(0, rng.uniform(0, noise), out.shape)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
 def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=0.0,
+                      contrast=1.0, crop_noise=False, zoom=(0.9, 1.1), angle=12.0, shift=2.0,
                       seed=0):
     """(images (N, window + 4, window + 4) uint8, labels (N,)): augmented LFW
     faces (label 1) and LFW non-faces plus random crops of NEGATIVE_IMAGES
     (label 0; crops of the bundled images named in `negatives`). Each face
     gives `copies` copies: the face and its mirror image, then random zoom
     0.9..1.1, rotation -12..12 degrees, shift -2..2 pixels, mirrored or not,
-    and Gaussian noise of 0..`noise` grey levels (default none: noise 4 did
-    not help on the benchmark); the LFW non-faces likewise."""
+    and Gaussian noise of 0..`noise` grey levels; the LFW non-faces likewise,
+    and the crops too with `crop_noise`. `contrast` < 1 scales each image's
+    contrast by a random factor contrast..1 (did not help on the benchmark).
+    train_detector passes noise = 4 with crop_noise: faces and non-faces
+    equally noisy (noisy faces alone teach the SVM that noise is a face)."""
     from skimage.data import lfw_subset
     from .images import bundled_image
     rng = np.random.default_rng(seed)
@@ -508,25 +551,28 @@ def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGE
         images.append(_warp(face, side))
         images.append(_warp(face, side, mirror=True))
         for _ in range(copies - 2):
-            images.append(_warp(face, side, zoom=rng.uniform(0.9, 1.1),
-                                angle=rng.uniform(-12, 12), shift=rng.uniform(-2, 2, 2),
-                                mirror=bool(rng.integers(2)),
-                                noise=rng.uniform(0, noise) if noise else 0.0, rng=rng))
+            images.append(_degrade(_warp(face, side, zoom=rng.uniform(*zoom),
+                                         angle=rng.uniform(-angle, angle),
+                                         shift=rng.uniform(-shift, shift, 2),
+                                         mirror=bool(rng.integers(2)),
+                                         noise=rng.uniform(0, noise) if noise else 0.0,
+                                         rng=rng), rng, contrast=contrast))
     labels += [1] * len(images)
     for other in others:
         for mirror in (False, True):
             for _ in range(2):
-                images.append(_warp(other, side, zoom=rng.uniform(0.9, 1.1),
-                                    angle=rng.uniform(-12, 12), mirror=mirror,
-                                    noise=rng.uniform(0, noise) if noise else 0.0,
-                                    rng=rng))
+                images.append(_degrade(_warp(other, side, zoom=rng.uniform(0.9, 1.1),
+                                             angle=rng.uniform(-12, 12), mirror=mirror,
+                                             noise=rng.uniform(0, noise) if noise else 0.0,
+                                             rng=rng), rng, contrast=contrast))
     pictures = [bundled_image(n) for n in negatives]
     for n in range(crops):
         pic = pictures[n % len(pictures)]
         big = min(pic.shape) - 1
         s = int(rng.integers(window // 2, max(window // 2 + 1, min(4 * window, big))))
         top, left = rng.integers(0, pic.shape[0] - s + 1), rng.integers(0, pic.shape[1] - s + 1)
-        images.append(_crop(pic, top, left, s, side))
+        images.append(_degrade(_crop(pic, top, left, s, side), rng,
+                               noise=noise if crop_noise else 0.0, contrast=contrast))
     labels += [0] * (len(images) - len(labels))
     return np.stack(images), np.array(labels, np.int64)
 
@@ -547,42 +593,48 @@ def _score_scale(classifier, training):
 
 
 def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, step=8,
-                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=0.0,
-                   hard_rounds=3, hard_per_image=150, c=0.01, threshold=0.0, overlap=0.3,
-                   seed=0, verbose=None):
+                   copies=40, crops=4000, negatives=NEGATIVE_IMAGES, noise=4.0,
+                   mining_files=MINING_FILES, degraded=True, hard_rounds=3,
+                   hard_per_image=150, c=0.1, threshold=0.0, overlap=0.3, seed=0,
+                   verbose=None):
     """A face Detector trained on the LFW subset (see the module docstring),
     and a report dict: sample counts, training accuracy, per-round hard
-    negatives. `params` gives K, W, the sparsity and the class matrix widths."""
+    negatives. `params` gives K, W, the sparsity and the class matrix widths.
+    Hard negatives come from the pictures of `negatives` and of
+    `mining_files` (skimage.data files) and, with `degraded`, a degraded copy
+    of each; the FVs of all their windows are extracted once, by one core."""
     import time
-    from .images import bundled_image
     start = time.perf_counter()
     dictionary.check(params)
-    params = params.replace(num_classes=max(2, params.num_classes),
-                            max_quadrant=max(params.max_quadrant, (window + 1) // 2),
-                            band_lines=None, fv_bits=None)
+    feature_len = 4 * dictionary.num_fields
+    plan = Detector(dictionary, QuantizedClassifier(np.zeros((2, feature_len), np.int64),
+                                                    np.zeros(2, np.int64), np.array([0, 1])),
+                    1.0, window=window, scales=tuple(scales), step=step, threshold=threshold,
+                    overlap=overlap, coef_bits=params.coef_bits, bias_bits=params.bias_bits,
+                    sparsity=params.sparsity)          # the search plan, not yet a classifier
+    params = plan.core_params(base=params)
     images, labels = face_training_set(window, copies=copies, crops=crops,
-                                       negatives=negatives, noise=noise, seed=seed)
+                                       negatives=negatives, noise=noise, crop_noise=True,
+                                       seed=seed)
     fvs = _fvs(images, dictionary, params)
     report = {"positives": int(labels.sum()), "negatives": int((labels == 0).sum()),
               "hard_negatives": []}
     log = verbose or (lambda msg: None)
     log(f"training set: {report['positives']} faces, {report['negatives']} non-faces "
         f"({time.perf_counter() - start:.1f} s)")
-    pictures = [bundled_image(n) for n in negatives]
+    windows = _window_fvs(plan, _mining_pictures(negatives, mining_files, degraded, seed),
+                          params) if hard_rounds > 0 else []
     detector = None
     for round_ in range(hard_rounds + 1):
         training = _train_quiet(fvs, labels, params, c, seed)
-        detector = Detector(dictionary, training.quantized, _score_scale(training.quantized,
-                                                                         training),
-                            window=window, scales=tuple(scales), step=step,
-                            threshold=threshold, overlap=overlap, coef_bits=params.coef_bits,
-                            bias_bits=params.bias_bits, sparsity=params.sparsity)
+        detector = replace(plan, classifier=training.quantized,
+                           score_scale=_score_scale(training.quantized, training))
         acc = training.accuracy(fvs, labels)
         log(f"round {round_}: training accuracy {acc['accuracy_quantized']:.4f} "
             f"({time.perf_counter() - start:.1f} s)")
         if round_ == hard_rounds:
             break
-        hard = _hard_negatives(detector, pictures, params, hard_per_image)
+        hard = _hard_negatives(detector, windows, hard_per_image, feature_len)
         report["hard_negatives"].append(int(len(hard)))
         log(f"round {round_}: {len(hard)} hard negatives")
         if not len(hard):
@@ -592,7 +644,10 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     report.update(acc)
     report["seconds"] = round(time.perf_counter() - start, 1)
     meta = {"trained_on": "skimage.data.lfw_subset (augmented) + negatives of "
-                          + ", ".join(negatives),
+                          + ", ".join(negatives) + "; hard negatives also of "
+                          + ", ".join(mining_files)
+                          + (" and degraded copies" if degraded else ""),
+            "mining_files": list(mining_files), "degraded": degraded,
             "c": c, "copies": copies, "crops": crops, "noise": noise,
             "hard_rounds": hard_rounds,
             "hard_per_image": hard_per_image, "seed": seed, **report}
@@ -607,20 +662,49 @@ def _train_quiet(fvs, labels, params, c, seed):
         return train_classifier(fvs, labels, params, c=c, max_iter=1000, seed=seed)
 
 
-def _hard_negatives(detector, pictures, params, per_image):
-    """FVs of the highest-scoring windows (margin > -1) of face-free images,
-    at every scale, from the core (model backend)."""
+def _mining_pictures(negatives, files, degraded, seed):
+    """The face-free pictures of hard-negative mining: the bundled images named
+    in `negatives`, the skimage.data files named in `files`, and with
+    `degraded` a degraded copy of each (_degrade: DEGRADED_CONTRAST,
+    DEGRADED_NOISE)."""
+    from pathlib import Path
+    import skimage.data
+    from skimage.io import imread
+    from .images import bundled_image, to_grey
+    folder = Path(skimage.data.__file__).parent
+    pictures = [bundled_image(n) for n in negatives] + \
+        [to_grey(imread(folder / name)) for name in files]
+    if degraded:
+        rng = np.random.default_rng(seed + 1)
+        pictures += [_degrade(p, rng, DEGRADED_NOISE, DEGRADED_CONTRAST) for p in pictures]
+    return pictures
+
+
+def _window_fvs(detector, pictures, params):
+    """FVs of every window of each picture at every scale of `detector`, from
+    one model core (one process() call per picture). The dictionary does not
+    change between rounds of hard-negative mining, so neither do these: each
+    round only scores them again (_hard_negatives)."""
+    shapes = {fs for pic in pictures for fs in scale_plan(pic.shape, detector).frames}
+    core = detector.open("model", detector.core_params(sorted(shapes), base=params))
+    dtype = np.min_scalar_type(params.fv_max)
     out = []
     for pic in pictures:
-        shapes = [(int(round(pic.shape[0] * s)), int(round(pic.shape[1] * s)))
-                  for s in detector.scales]
-        core = detector.open("model", detector.core_params(shapes, base=params))
         _, (score, _, _, fvs) = detect_many(core, detector, [pic], return_windows=True,
                                             nms=False, threshold=np.inf, want_fv=True)[0]
+        out.append(fvs[np.isfinite(score)].astype(dtype))       # windows without an error
+    return out
+
+
+def _hard_negatives(detector, windows, per_image, feature_len):
+    """FVs of the highest-scoring windows (margin > -1) of each face-free
+    image (`windows`: _window_fvs of each), by the margins of `detector`."""
+    out = [np.zeros((0, feature_len), np.int64)]
+    for fvs in windows:
+        score = margins(detector, detector.classifier.likelihoods(fvs))
         top = np.argsort(-score, kind="stable")[:per_image]
-        top = top[score[top] > -1.0]
-        out.append(fvs[top])
-    return np.concatenate(out) if out else np.zeros((0, params.feature_len), np.int64)
+        out.append(fvs[top[score[top] > -1.0]].astype(np.int64))
+    return np.concatenate(out)
 
 
 def train_face_detector(dictionary, params, *, window=32, seed=0):
