@@ -167,6 +167,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .model.classify import scale_dot_product
 from .params import CoreParams
 
 __all__ = ["TrackerConfig", "Tracker", "TargetState", "track_sequence", "cluster_detections",
@@ -592,7 +593,7 @@ class Tracker:
             return value
         # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
         bias = self.core.classifier.bias[j] / scale
-        return (value - bias) / frame.lengths[rows] + bias
+        return scale_dot_product(value, bias, frame.lengths[rows])
 
     # one frame ---------------------------------------------------------------------------------
     def _step(self, frame, first):

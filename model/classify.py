@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["QuantizedClassifier", "Training", "train_classifier", "quantize", "labels_of"]
+__all__ = ["QuantizedClassifier", "Training", "train_classifier", "quantize", "labels_of",
+           "scale_dot_product"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,13 @@ class QuantizedClassifier:
 def labels_of(likelihoods):
     """(N,) the row of each request's first largest likelihood (the core's label)."""
     return np.argmax(likelihoods, axis=1)
+
+
+def scale_dot_product(likelihood, bias, divisor):
+    """A likelihood w.x + b with its dot product w.x divided by `divisor` and its
+    bias kept: (likelihood - b) / divisor + b. How a host normalizes the core's
+    likelihood by a property of x (its length, a window's area) afterwards."""
+    return (likelihood - bias) / divisor + bias
 
 
 def quantize(weights, intercepts, params, classes):

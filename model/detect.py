@@ -59,7 +59,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..params import CoreParams
-from .classify import QuantizedClassifier, train_classifier
+from .classify import QuantizedClassifier, scale_dot_product, train_classifier
 from .dictionary import Dictionary
 from .extract import ActivationTable, extract_pfv
 from .fileformat import JsonFile, read_document
@@ -329,7 +329,7 @@ def margins(detector, likelihoods, areas=None):
         return raw
     bias = np.asarray(detector.classifier.bias, np.int64)
     b = (bias[1] - bias[0]) / (2.0 * detector.score_scale)
-    return (raw - b) / np.asarray(areas, float) + b
+    return scale_dot_product(raw, b, np.asarray(areas, float))
 
 
 def _frames_of(image, plan):
@@ -579,7 +579,7 @@ def face_training_set(window, *, copies=40, crops=4000, negatives=NEGATIVE_IMAGE
 
 def _fvs(images, dictionary, params):
     """FVs of the inner window of each training image (its one request)."""
-    table = ActivationTable(dictionary, params) if params.patch_bits <= 16 else None
+    table = ActivationTable(dictionary, params) if ActivationTable.fits(params) else None
     side = images.shape[1]
     rect = [[MARGIN, MARGIN, side - MARGIN - 1, side - MARGIN - 1]]
     return np.concatenate([pool_features(extract_pfv(im, dictionary, params, table=table),
