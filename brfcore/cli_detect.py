@@ -112,7 +112,7 @@ def add_commands(sub):
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one for "
                                         "K = 100, else one learned with --seed)")
-    p.add_argument("--fields", type=int, default=200, help="K of the dictionary")
+    p.add_argument("--fields", type=int, default=400, help="K of the dictionary")
     p.add_argument("--copies", type=int, default=40, help="augmented copies of each face")
     p.add_argument("--crops", type=int, default=4000, help="random face-free crops")
     p.add_argument("--noise", type=float, default=4.0,

@@ -239,7 +239,7 @@ class Detector(JsonFile):
 
 
 def default_detector():
-    """The bundled face detector (brfcore/data/face_detector.json): K = 200
+    """The bundled face detector (brfcore/data/face_detector.json): K = 400
     (a dictionary learned by model.learn with its defaults, seed 0), made by
     `brfcore train-detector` with its defaults (train_detector's: 40 copies
     of each face, 4,000 random crops, noise of up to 4 grey levels, 3 rounds
