@@ -269,12 +269,13 @@ def cmd_quartus(args):
     """The core's Quartus project tree, Platform Designer component and memory images."""
     from .fpga_flow import DEFAULT_CLASSIFIER, write_core_project
     params = CoreParams()
-    out, images, _ = write_core_project(_core(params, args), args.output,
-                                     dictionary=_dictionary(args.dictionary, params),
-                                     pixel_mhz=args.pixel_mhz, core_mhz=args.core_mhz)
+    out, images, classifier = write_core_project(
+        _core(params, args), args.output, dictionary=_dictionary(args.dictionary, params),
+        pixel_mhz=args.pixel_mhz, core_mhz=args.core_mhz)
     print(f"wrote {out}: brfcore_core.qsf/.sdc/.v, build scripts, brfcore_core_hw.tcl, "
           f"{len(images)} memory images in mem/ (the dictionary, and the default "
-          f"classifier: {DEFAULT_CLASSIFIER} of {params.num_classes})")
+          f"classifier: {DEFAULT_CLASSIFIER}, {len(classifier.coefs)} of "
+          f"{params.num_classes} rows)")
 
 
 def cmd_registers(args):

@@ -367,7 +367,7 @@ def write_memory_images(out_dir, params, *, dictionary, classifier=None, macs=No
     return sorted(out_dir.glob("brfcore_*.*"))
 
 
-DEFAULT_CLASSIFIER = "the 32 x 32 face detector of model.detect (2 rows)"
+DEFAULT_CLASSIFIER = "the 32 x 32 face detector of model.detect"
 
 
 class CoreProject(NamedTuple):
