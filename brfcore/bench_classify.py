@@ -344,21 +344,18 @@ def choose_c(fvs, labels, params, seed, grid=C_GRID, folds=CV_FOLDS, bounds=C_BO
         best, tried = max(scores.values()), sorted(scores)
         winners = [c for c in tried if scores[c] == best]
         if any(tried[0] < c < tried[-1] for c in winners):
-            break                                         # the best is enclosed
+            bound_hit = None                              # the best is enclosed
+            break
         steps = [_decade(c, up) for c, up in ((tried[0], False), (tried[-1], True))
                  if c in winners and within(_decade(c, up))]
-        if not steps:
-            break                                         # a bound stops the search
+        if not steps:                                     # a bound stops the search
+            bound_hit = "lower" if winners[0] == tried[0] else "upper"
+            break
         for c in steps:
             score(c)
             added.append(c)
-    best, tried = max(scores.values()), sorted(scores)
-    chosen = min(c for c in tried if scores[c] == best)
-    bound_hit = None
-    if not any(tried[0] < c < tried[-1] and scores[c] == best for c in tried):
-        bound_hit = "lower" if chosen == tried[0] else "upper"
-    return chosen, {c: scores[c] for c in tried}, {"grid": grid, "added": added,
-                                                   "bound_hit": bound_hit}
+    return winners[0], {c: scores[c] for c in tried}, {"grid": grid, "added": added,
+                                                       "bound_hit": bound_hit}
 
 
 def _classify(train_fv, train_labels, test_fv, test_labels, params, seed, c=None,
