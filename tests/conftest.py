@@ -29,6 +29,17 @@ def random_dictionary(params, seed):
     return Dictionary.from_bits(bits)
 
 
+def random_classifier(params, seed, rows=None):
+    """A class matrix of `rows` (default J) random rows over the full coefficient
+    and bias ranges of `params`."""
+    from brfcore.model import QuantizedClassifier
+    rows = params.num_classes if rows is None else rows
+    rng = np.random.default_rng(seed)
+    coefs = rng.integers(*params.coef_range, (rows, params.feature_len), endpoint=True)
+    bias = rng.integers(*params.bias_range, rows, endpoint=True)
+    return QuantizedClassifier(coefs, bias, np.arange(rows))
+
+
 def learned_dictionary(params, seed=0):
     """A small learned dictionary for any (W, K): real fields, quickly."""
     return learn_dictionary(params, image_names=("camera", "brick", "coins"),

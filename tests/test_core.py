@@ -5,24 +5,15 @@ import pytest
 from amaranth.hdl import Value
 
 from brfcore import CoreParams
-from brfcore.model import QuantizedClassifier
 from brfcore.model.detect import sliding_windows
 from brfcore.sim.cases import run_case
 from brfcore.sim.memory_model import MemoryTiming
 from brfcore.sim.system import SystemBench, system_case
 
-from conftest import assert_matches, learned_dictionary
+from conftest import assert_matches, learned_dictionary, random_classifier
 
 SMALL = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3, max_quadrant=8,
                    band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
-
-
-def _model(params, seed, rows=None):
-    rows = params.num_classes if rows is None else rows
-    rng = np.random.default_rng(seed)
-    coefs = rng.integers(*params.coef_range, (rows, params.feature_len), endpoint=True)
-    bias = rng.integers(*params.bias_range, rows, endpoint=True)
-    return QuantizedClassifier(coefs, bias, np.arange(rows))
 
 
 def _windows(shape, side, step):
@@ -48,7 +39,7 @@ def test_frames_through_the_core(camera):
     groups = [_windows((24, 32), 12, 6) + [[0, 0, 24, 3], [5, 5, 3, 9]] + [[8, 0, 23, 15]],
               [[0, 0, 3, 3], [2, 2, 9, 9]],            # the malformed frame: out of frame
               _windows((20, 28), 8, 6) + [[0, 0, 19, 27], [4, 4, 19, 11]]]
-    case = system_case(p, learned_dictionary(p), _model(p, 1), frames, groups, idle=0.1,
+    case = system_case(p, learned_dictionary(p), random_classifier(p, 1), frames, groups, idle=0.1,
                        backpressure=0.2, seed=3)
     dut = SystemBench(p, timing=MemoryTiming(wait=40, latency=6, spread=7, gap=20))
     assert_matches(case, run_case(case, dut, "amaranth"))
@@ -62,14 +53,14 @@ def test_soft_reset_in_mid_frame(camera):
     p = SMALL
     frames = [camera[200:224, 100:132], camera[100:124, 200:232]]
     groups = [_windows((24, 32), 12, 4) + [[0, 0, 23, 15], [3, 3, 2, 2]]]
-    dictionary, model = learned_dictionary(p), _model(p, 2, rows=2)
+    dictionary, model = learned_dictionary(p), random_classifier(p, 2, rows=2)
     probe = system_case(p, dictionary, model, frames[1:], groups)
     video_start = next(item[2] for item in probe.config.inputs if item[0] == "video")
     case = system_case(p, dictionary, model, frames, groups, reset_at=video_start + 500,
                        backpressure=0.1, seed=5)
     # built with a J-row class matrix: were R back at its build value J, row J-1
     # would give a likelihood where the loaded 2-row matrix has none
-    dut = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=3), model=_model(p, 9))
+    dut = SystemBench(p, timing=MemoryTiming(wait=30, latency=5, spread=3), model=random_classifier(p, 9))
     assert_matches(case, run_case(case, dut, "amaranth"))
 
 
@@ -88,7 +79,7 @@ def test_core_in_verilog(camera, simulator):
     groups = [_windows((32, 40), 16, 8) + [[0, 0, 31, 9], [9, 9, 8, 8]],
               [[0, 0, 3, 3], [2, 2, 9, 9]],            # the malformed frame: out of frame
               _windows((24, 40), 12, 6)[:6] + [[12, 0, 23, 39]]]
-    dictionary, model = default_dictionary(), _model(p, 3)
+    dictionary, model = default_dictionary(), random_classifier(p, 3)
     probe = system_case(p, dictionary, model, frames[1:], groups)
     video_start = next(item[2] for item in probe.config.inputs if item[0] == "video")
     case = system_case(p, dictionary, model, frames, groups, reset_at=video_start + 600,
@@ -118,7 +109,7 @@ def test_full_frames_on_verilator(camera):
                                 random_rects(rng, 60, frame.shape, 64),
                                 [[0, 0, 511, 70], [5, 5, 3, 9], [480, 620, 500, 650]]])
         groups.append(rects[np.argsort(rects[:, 0], kind="stable")].tolist())
-    case = system_case(p, default_dictionary(), _model(p, 4), frames, groups, idle=0.05,
+    case = system_case(p, default_dictionary(), random_classifier(p, 4), frames, groups, idle=0.05,
                        backpressure=0.2, seed=12)
     dut = SystemBench(p, timing=MemoryTiming(latency=20))
     assert_matches(case, run_case(case, dut, "verilator"))
@@ -143,7 +134,7 @@ def test_requests_through_the_registers(camera):
     from conftest import random_rects
     p, rmap = SMALL, RegisterMap(SMALL)
     frames = [camera[100:124, 200:232], camera[300:320, 50:78], camera[200:224, 100:132]]
-    dictionary, model = learned_dictionary(p), _model(p, 7)
+    dictionary, model = learned_dictionary(p), random_classifier(p, 7)
     rng = np.random.default_rng(8)
     bad = [[0, 0, 24, 3], [5, 5, 3, 9], [8, 0, 23, 15]]     # out of frame, inverted, too big
     g0 = [("sink", r) for r in _windows((24, 32), 12, 6) + bad[:1]]
@@ -274,7 +265,7 @@ def test_busy_and_request_level(camera):
     async def cpu(ctx):
         c = RegisterCpu(ctx, bench, idle=0.2, seed=4)
         await c.run(dictionary_program(p, learned_dictionary(p)) +
-                    classifier_program(p, _model(p, 5)))
+                    classifier_program(p, random_classifier(p, 5)))
         seen["idle"] = (await c.read_fields("STATUS"))["BUSY"]
         for k, rect in enumerate(rects):
             await c.push(rect, tag=k, last=k == n - 1)

@@ -7,22 +7,14 @@ import pytest
 from brfcore import CoreParams
 from brfcore.driver import (FrameResult, HardwareMismatch, HardwareRun, first_difference,
                             open_core)
-from brfcore.model import QuantizedClassifier, extract_pfv, pool_features
+from brfcore.model import extract_pfv, pool_features
 from brfcore.model.pool import RequestError, check_requests
 from brfcore.sim.memory_model import MemoryTiming
 
-from conftest import learned_dictionary
+from conftest import learned_dictionary, random_classifier
 
 SMALL = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3, max_quadrant=8,
                    band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
-
-
-def _classifier(params, seed, rows=None):
-    rng = np.random.default_rng(seed)
-    rows = params.num_classes if rows is None else rows
-    coefs = rng.integers(*params.coef_range, (rows, params.feature_len), endpoint=True)
-    bias = rng.integers(*params.bias_range, rows, endpoint=True)
-    return QuantizedClassifier(coefs, bias, np.arange(rows))
 
 
 def _windows(shape, side, step):
@@ -73,7 +65,7 @@ def _open(backend, dictionary, classifier, **options):
 
 def test_model_backend_is_the_golden_model(scenario, small_dictionary):
     frames, groups, wants = scenario
-    classifier = _classifier(SMALL, 1, rows=2)
+    classifier = random_classifier(SMALL, 1, rows=2)
     results = _open("model", small_dictionary, classifier).process(frames, groups, wants)
     assert len(results) == len(frames)
     for frame, rects, want, got in zip(frames, groups, wants, results):
@@ -94,7 +86,7 @@ def test_model_backend_is_the_golden_model(scenario, small_dictionary):
 def test_model_backend_forgets_the_old_dictionary(scenario, small_dictionary):
     """A new dictionary replaces the activation table the model backend keeps."""
     frames, groups, wants = scenario
-    classifier = _classifier(SMALL, 2)
+    classifier = random_classifier(SMALL, 2)
     other = learned_dictionary(SMALL, seed=1)
     assert not np.array_equal(other.fields, small_dictionary.fields)
     core = _open("model", small_dictionary, classifier)
@@ -112,7 +104,7 @@ def test_amaranth_backend_answers_as_the_model(scenario, small_dictionary):
     backpressure and memory timing: every FV, likelihood, label and error
     code equal to the model's, and the status counters as the model says."""
     frames, groups, wants = scenario
-    classifier = _classifier(SMALL, 2)
+    classifier = random_classifier(SMALL, 2)
     expected = _open("model", small_dictionary, classifier).process(frames, groups, wants)
     core = _open("amaranth", small_dictionary, classifier, check=True, idle=0.1,
                  backpressure=0.2, seed=3,
@@ -149,7 +141,7 @@ def test_hidden_requests_close_the_groups(scenario, small_dictionary):
     request; the last frame's group ends with one; the others are sent."""
     frames, groups, wants = scenario
     groups = [groups[0], np.array([[-1, 0, 3, 3]]), groups[2]]
-    run = HardwareRun(SMALL, small_dictionary, _classifier(SMALL, 2), frames, groups, wants)
+    run = HardwareRun(SMALL, small_dictionary, random_classifier(SMALL, 2), frames, groups, wants)
     assert [(len(f.sent), f.hidden) for f in run.frames] == \
         [(len(groups[0]) - 2, 0), (0, 1), (int(_carried(groups[2]).sum()), 1)]
     assert len(run.requests) == len(run.case.config.inputs) - sum(
@@ -173,16 +165,16 @@ def test_hidden_requests_close_the_groups(scenario, small_dictionary):
     (lambda c, f: c.process([f, f], [[]]), ValueError, "1 request arrays for 2 frames"),
     (lambda c, f: c.process([f], [[[0, 0, 3, 3]]], [[True, False]]), ValueError,
      "want_fv of frame 0 has 2 entries for 1 requests"),
-    (lambda c, f: c.load_classifier(_classifier(CoreParams(num_fields=8), 0)), ValueError,
+    (lambda c, f: c.load_classifier(random_classifier(CoreParams(num_fields=8), 0)), ValueError,
      r"does not fit the core \(J <= 3, G = 4K = 32\): class matrix has 10 rows: allowed 1..3"),
-    (lambda c, f: c.load_classifier(_classifier(CoreParams(num_fields=9, num_classes=3), 0)),
+    (lambda c, f: c.load_classifier(random_classifier(CoreParams(num_fields=9, num_classes=3), 0)),
      ValueError, r"\(J, 32\), not \(3, 36\)"),
     (lambda c, f: c.load_classifier("weights"), TypeError, "QuantizedClassifier"),
     (lambda c, f: c.load_dictionary(learned_dictionary(CoreParams(num_fields=6))), ValueError,
      "K = 6 but the parameters are W = 4, K = 8"),
 ])
 def test_bad_input_is_refused(small_dictionary, camera, call, error, message):
-    core = _open("model", small_dictionary, _classifier(SMALL, 0))
+    core = _open("model", small_dictionary, random_classifier(SMALL, 0))
     with pytest.raises(error, match=message):
         call(core, camera[:16, :16])
 
@@ -208,7 +200,7 @@ def test_open_core_refuses_unknown_backends():
 @pytest.mark.parametrize("simulator", ["icarus", "verilator"])
 def test_verilog_backends_answer_as_the_model(simulator, scenario, small_dictionary):
     frames, groups, wants = scenario
-    core = _open(simulator, small_dictionary, _classifier(SMALL, 2), check=True, idle=0.1,
+    core = _open(simulator, small_dictionary, random_classifier(SMALL, 2), check=True, idle=0.1,
                  backpressure=0.2, seed=4)
     core.process(frames[:2], groups[:2], wants[:2])
     assert core.stats.status["FRAME_COUNT"]["VALUE"] == 2

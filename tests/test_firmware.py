@@ -5,7 +5,6 @@ import ctypes
 import numpy as np
 import pytest
 
-from brfcore import CoreParams
 from brfcore.model import QuantizedClassifier, extract_pfv
 from brfcore.model.detect import sliding_windows
 from brfcore.model.store import group_results
@@ -13,22 +12,12 @@ from brfcore.registers import MAGIC, RegisterMap
 from brfcore.sim.firmware import (E_BUILD, E_RANGE, OK, Bus, Counters, FirmwareBus, Request,
                                   READ32, WRITE32, build_driver, driver_types)
 
-from conftest import learned_dictionary
-
-SMALL = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3, max_quadrant=8,
-                   band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
-
+from conftest import learned_dictionary, random_classifier
+from test_core import SMALL
 
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
     return build_driver(SMALL, tmp_path_factory.mktemp("firmware"))
-
-
-def _classifier(params, seed, rows):
-    rng = np.random.default_rng(seed)
-    return QuantizedClassifier(
-        rng.integers(*params.coef_range, (rows, params.feature_len), endpoint=True),
-        rng.integers(*params.bias_range, rows, endpoint=True), np.arange(rows))
 
 
 def _tables(dictionary, model):
@@ -49,7 +38,7 @@ def test_c_driver_runs_the_core(driver, camera):
     from test_core import _put
     p = SMALL
     dictionary = learned_dictionary(p)
-    coefs = _classifier(p, 3, rows=2).coefs     # small biases: both signs, both labels
+    coefs = random_classifier(p, 3, rows=2).coefs     # small biases: both signs, both labels
     model = QuantizedClassifier(coefs, np.array([7, -5]), np.arange(2))
     frames = [camera[100:124, 200:232], camera[300:320, 50:78]]
     groups = [sliding_windows((24, 32), 12, 6).tolist() + [[0, 0, 24, 3], [5, 5, 3, 9]],
@@ -153,7 +142,7 @@ def test_identify_refuses_another_build(driver):
 
 def test_bad_arguments_are_refused_before_any_write(driver):
     p, rmap = SMALL, RegisterMap(SMALL)
-    dictionary, model = learned_dictionary(p), _classifier(p, 1, rows=3)
+    dictionary, model = learned_dictionary(p), random_classifier(p, 1, rows=3)
     fields, coefs, bias = _tables(dictionary, model)
     recorder = _Recorder({})
     row_max = rmap.mask("REQUEST_START", "ROW") >> 16
