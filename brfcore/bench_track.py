@@ -26,6 +26,20 @@ included (every tracker gets it right):
                  the core in Python (numpy), not the FPGA's rate
 
 "mean" is the plain mean of each score over the sequences.
+
+Starts (`starts`, default 1: the one-pass evaluation of the MILTrack and OTB
+papers). With starts = N every tracker also runs from the ground-truth box of
+the first frame shifted by the first N of START_SHIFTS (whole pixels, at most
+one in x and y: a smaller error than any annotator's); a sequence's scores are
+then the means over the N runs, and "precision20_starts" lists each run's
+precision. Why: the classification tracker is a feedback loop, and a change
+far below anything visible can change a whole sequence. Measured here: the
+same code and frames with OpenBLAS's SkylakeX kernels (this AVX-512 machine)
+or its Haswell kernels (OPENBLAS_CORETYPE=Haswell, what an AVX2 machine
+gets) differ in the last bits of the SVM's products, and brfcore's sylv went
+from 0.86 to 0.41. One run per sequence is a sample, not a measurement; the
+starts measure the spread, for every tracker alike. "environment" records
+what decides the last bits: the BLAS kernel and the libraries' versions.
 """
 
 import sys
@@ -34,12 +48,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TRACKERS", "PEERS", "find_sequences", "load_sequence", "score", "run_benchmark",
-           "opencv_tracker"]
+__all__ = ["TRACKERS", "PEERS", "START_SHIFTS", "find_sequences", "load_sequence", "score",
+           "run_benchmark", "opencv_tracker", "environment"]
 
 PEERS = ("mil", "kcf", "csrt", "mosse")
 TRACKERS = ("brfcore",) + PEERS + ("miltrack_published",)
 METRICS = ("cle", "precision20", "coverage", "success50", "fps")
+START_SHIFTS = ((0, 0), (1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1))
 MISSING_OPENCV = ("opencv-contrib-python-headless is not installed (the MIL, KCF, CSRT and "
                   "MOSSE trackers): pip install 'brfcore[bench]'")
 
@@ -143,10 +158,44 @@ def _mean(rows):
            {k: None for k in METRICS if k not in keys}
 
 
+def environment():
+    """What decides a run's last bits: the BLAS kernel and the libraries' versions."""
+    from importlib.metadata import PackageNotFoundError, version
+    from threadpoolctl import threadpool_info
+    blas = [{k: lib.get(k) for k in ("internal_api", "architecture", "version")}
+            for lib in threadpool_info() if lib.get("user_api") == "blas"]
+    versions = {}
+    for name in ("numpy", "scipy", "scikit-learn", "opencv-contrib-python-headless"):
+        try:
+            versions[name] = version(name)
+        except PackageNotFoundError:
+            versions[name] = None
+    return {"blas": blas, "versions": versions}
+
+
+def _run_starts(run, frames, gt, shifts):
+    """One tracker from each shifted start: {scores averaged, "precision20_starts"}."""
+    rows, seconds = [], 0.0
+    for dx, dy in shifts:
+        box = gt[0] + [dx, dy, 0, 0]
+        boxes, spent = run(frames, box)
+        rows.append(score(boxes, gt))
+        seconds += spent
+    row = _mean(rows) | {"fps": round(len(frames) * len(shifts) / seconds, 2)}
+    if len(shifts) > 1:
+        row["precision20_starts"] = [r["precision20"] for r in rows]
+    row["frames_scored"] = rows[0]["frames_scored"]
+    return row
+
+
 def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
-                  backend="model", log=sys.stderr):
+                  backend="model", starts=1, log=sys.stderr):
     """The benchmark's JSON document (see the module docstring)."""
     begin = time.perf_counter()
+    if isinstance(starts, bool) or not isinstance(starts, int) or \
+            not 1 <= starts <= len(START_SHIFTS):
+        raise ValueError(f"starts = {starts!r} is out of range: allowed 1..{len(START_SHIFTS)}")
+    shifts = START_SHIFTS[:starts]
     unknown = [t for t in trackers if t not in TRACKERS]
     if unknown:
         raise ValueError(f"unknown trackers {unknown}: allowed {', '.join(TRACKERS)}")
@@ -182,12 +231,14 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                 results[t] = _mean(runs) | {"fps": None, "runs": len(runs)}
                 continue
             if t == "brfcore":
-                boxes, seconds = _run_brfcore(frames, gt[0], backend)
+                run = lambda f, box: _run_brfcore(f, box, backend)          # noqa: E731
             else:
-                boxes, seconds = _run_opencv(t, frames, gt[0])
-            results[t] = score(boxes, gt) | {"fps": round(len(frames) / seconds, 2)}
-            print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}, "
-                  f"cle {results[t]['cle']}, {results[t]['fps']} fps", file=log, flush=True)
+                run = lambda f, box, t=t: _run_opencv(t, f, box)            # noqa: E731
+            results[t] = _run_starts(run, frames, gt, shifts)
+            spread = results[t].get("precision20_starts")
+            print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}"
+                  f"{f' (starts {spread})' if spread else ''}, cle {results[t]['cle']}, "
+                  f"{results[t]['fps']} fps", file=log, flush=True)
         doc["sequences"][name] = results
     for t in trackers:
         rows = [r[t] for r in doc["sequences"].values() if t in r]
@@ -195,5 +246,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
             doc["mean"][t] = _mean(rows)
     doc["max_frames"] = max_frames
     doc["backend"] = backend
+    doc["starts"] = [list(v) for v in shifts]
+    doc["environment"] = environment()
     doc["runtime_s"] = round(time.perf_counter() - begin, 1)
     return doc

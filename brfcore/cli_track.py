@@ -278,6 +278,10 @@ def add_bench_arguments(p):
     p.add_argument("--trackers", nargs="+", help="tracking: only these trackers")
     p.add_argument("--max-frames", type=int, default=None,
                    help="tracking: the first N frames of each sequence")
+    p.add_argument("--starts", type=int, default=1,
+                   help="tracking: run every tracker from N starts, the first box shifted by "
+                        "up to a pixel (1..9; default 1): scores are the means, the spread "
+                        "is listed")
 
 
 def bench_from_args(args):
@@ -286,4 +290,4 @@ def bench_from_args(args):
         raise ValueError("bench tracking needs --data DIR (sequences in the MILTrack layout)")
     return run_benchmark(args.data, trackers=tuple(args.trackers or TRACKERS),
                          sequences=args.sequences, max_frames=args.max_frames,
-                         backend=args.backend)
+                         backend=args.backend, starts=args.starts)

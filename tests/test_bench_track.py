@@ -60,3 +60,27 @@ def test_bench_tracking_json(tmp_path, capsys):
     if cv2_missing:
         assert "opencv-contrib-python-headless" in doc["missing"]["kcf"]
     assert main(["bench", "tracking", "--data", str(tmp_path / "none"), "--json"]) == 2
+
+
+def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
+    """--starts N: every tracker from N first boxes (shifted by a pixel at most),
+    the scores their means, each run's precision listed, the environment recorded."""
+    from brfcore.bench_track import START_SHIFTS, run_benchmark
+    from brfcore.cli import main
+    clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
+    _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
+    assert main(["bench", "tracking", "--data", str(tmp_path), "--json", "--starts", "3",
+                 "--trackers", "brfcore", "miltrack_published"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["starts"] == [list(s) for s in START_SHIFTS[:3]]
+    ours = doc["sequences"]["tiny"]["brfcore"]
+    assert len(ours["precision20_starts"]) == 3
+    assert ours["precision20"] == pytest.approx(np.mean(ours["precision20_starts"]), abs=1e-4)
+    assert ours["cle"] < 5                    # a pixel's shift is not a loss
+    assert "precision20_starts" not in doc["sequences"]["tiny"]["miltrack_published"]
+    env = doc["environment"]
+    assert set(env["versions"]) >= {"numpy", "scipy", "scikit-learn"}
+    assert env["versions"]["numpy"] == np.__version__ and env["blas"]
+    for bad in (0, len(START_SHIFTS) + 1, True):
+        with pytest.raises(ValueError, match="starts"):
+            run_benchmark(tmp_path, trackers=("brfcore",), starts=bad)
