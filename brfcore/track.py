@@ -24,14 +24,21 @@ The paper's tracker, per target:
             frame with at least 2 again.
 
 Units. The Appendix gives its shifts and the search radius in pixels without
-saying of which image. units="window" (the default) reads them as pixels of
-the 16 x 16 resized target (the grid the samples live on: a crop shifted by 2
-is 2/16 of the target off, the background 3/16 .. 45/16 of it, the search
-+-30/16 of it: the same for every target size); units="frame" reads them as
-pixels of the video frame (for a 50-pixel target on the 16-pixel grid they
-shrink by 3, and a 3-pixel background shift is 1 grid pixel from the target).
-Measured on the first 150 frames of the five MILTrack sequences, "window"
-gave the better mean precision, and is the one parameter set used for all.
+saying of which image. units="window" (the default) reads the shifts as
+pixels of the 16 x 16 resized target (the grid the samples live on: a crop
+shifted by 2 is 2/16 of the target off, the background 3/16 .. 45/16 of it,
+the same for every target size); units="frame" reads them as pixels of the
+video frame (for a 50-pixel target they shrink by 3, and a 3-pixel
+background shift is 1 grid pixel from the target; on the first 150 frames
+of the five sequences, one run, the grid gave the better mean precision).
+search_units="frame"
+(the default) reads the search radius as the paper writes it, a "30 pixel
+neighborhood" of the video frame (9.4 grid pixels for a 51-pixel target);
+search_units="window" reads it on the grid (+-30 grid pixels, 1.9 target
+sides, for any size). The wide search was the default until the multi-start
+measurement below: it let a target jump up to two of its sides in one frame
+to a similar patch when the target itself was not found (tiger1: 68 pixels
+in one frame to the background, never to return).
 
 Online training. The paper trains "periodically" without a period: every
 5th frame here (train_every; when the target is found on it), the detection
@@ -126,6 +133,31 @@ sequences (precision at 20 px; all dropped):
 None keeps all five: the tracker is a feedback loop in which one different
 label early on changes a whole sequence (cf. history 3 / 8 above).
 
+Single runs are samples (measured in session 6). The figures above are one
+run per choice, on a machine whose OpenBLAS used its Haswell kernels. On
+this AVX-512 machine OpenBLAS takes its SkylakeX kernels: the SVM's products
+differ in their last bits, and the same code on the same frames gave sylv
+0.41 instead of 0.86 and tiger1 0.86 instead of 0.93 (OPENBLAS_CORETYPE=
+Haswell gives back 0.93). Starting from the first box shifted by one pixel
+moves whole sequences as much (tiger1 0.86 / 0.10 / 0.44 for shifts (0, 0),
+(1, 0), (0, 1)). `brfcore bench tracking --starts N` therefore runs every
+tracker, the peers too, from N shifted starts and reports the means.
+Measured over the starts (0, 0), (1, 0), (0, 1) (mean precision at 20 px of
+the five sequences, SkylakeX kernels):
+    search on the grid (the old default)        0.820 / 0.708 / 0.707, mean 0.745
+    search in frame pixels (the new default)    0.907 / 0.771 / 0.923, mean 0.867
+and dropped:
+    the first frame's samples weighing as much as all others together: with
+        the grid search 0.770 / 0.816 / 0.826, with the frame search 0.748 /
+        0.787 / 0.760 (david 0.61 / 0.52 / 0.98: its face changes);
+    the centre as the mean of the kept cluster's densest (2 * 2 + 1)^2 box of
+        target pixels (the shape the +-2 positives train for): 0.811 / 0.539;
+    the search on the grid while the target is lost, in frame pixels
+        otherwise: 0.816 / 0.637.
+The choices above the line (normalize, history 4, every 5th frame, shifts
+on the grid) were made from single runs; they have not been re-measured
+over starts.
+
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
 background shifts) is resampled by sx = 16 / w, sy = 16 / h (anti-aliased), so
@@ -194,8 +226,10 @@ class TrackerConfig:
     max_components    largest Gaussian mixture tried by the AIC (not in the paper)
     regularization    L2 weight of the SVM on standardized FVs (not in the paper)
     margin            grid pixels between a window and its region's edge (patches)
-    units             "window": shifts and search in pixels of the 16 x 16 grid;
-                      "frame": in pixels of the video frame
+    units             "window": the target and background shifts in pixels of the
+                      16 x 16 grid; "frame": in pixels of the video frame
+    search_units      the same choice for the search radius ("frame": the paper's
+                      "30 pixel neighborhood" of the video frame)
     keep_first        train on the first frame's samples too, every time
     class_weight      "balanced": the two classes weigh the same in the SVM's loss
                       (25 positives against ~3,000 negatives); "sample": every
@@ -225,6 +259,7 @@ class TrackerConfig:
     train_every: int = 5
     normalize: bool = True
     history: int = 4
+    search_units: str = "frame"
 
     def __post_init__(self):
         def integer(name, low):
@@ -267,6 +302,7 @@ class TrackerConfig:
         real("min_score", "a finite number", lambda v: True)
         real("regularization", "a finite number > 0", lambda v: v > 0)
         choice("units", ("window", "frame"))
+        choice("search_units", ("window", "frame"))
         choice("class_weight", ("balanced", "sample"))
         choice("keep_first", (True, False))
         choice("normalize", (True, False))
@@ -470,7 +506,7 @@ class Tracker:
 
     # geometry ---------------------------------------------------------------------------------
     def _units(self, target):
-        """Grid pixels per pixel of the config's shifts and search radius."""
+        """Grid pixels per pixel of the config's target and background shifts."""
         return target.scale if self.config.units == "frame" else (1.0, 1.0)
 
     def _grid_offsets(self, target):
@@ -480,7 +516,8 @@ class Tracker:
         sy, sx = self._units(target)
         d = np.arange(-c.target_shift, c.target_shift + 1)
         pr, pc = np.round(d * sy).astype(int), np.round(d * sx).astype(int)
-        sr, sc = int(round(c.search * sy)), int(round(c.search * sx))
+        ry, rx = target.scale if c.search_units == "frame" else (1.0, 1.0)
+        sr, sc = max(1, int(round(c.search * ry))), max(1, int(round(c.search * rx)))
         reach = (sr + int(np.abs(pr).max()), sc + int(np.abs(pc).max()))
         v = np.array(c.background_shifts)
         grid = np.r_[-v[::-1], 0, v]

@@ -185,6 +185,21 @@ def test_resampling_maps_the_target_to_the_window():
     assert inner[2:-2, 2:-2].min() > 150 and tile[:8].max() < 60 and tile[:, :8].max() < 60
 
 
+def test_search_radius_in_frame_or_grid_pixels():
+    """search_units="frame" (the default): the 30-pixel search of the video frame
+    is 15 grid pixels for a 32-pixel target, 60 for an 8-pixel one; "window":
+    30 grid pixels (1.9 target sides) for any size. The shifts keep their units."""
+    for side, frame_radius in ((32, 15), (8, 60), (48, 10)):
+        for units, radius in (("frame", frame_radius), ("window", 30)):
+            tracker = Tracker([[50, 50, side, side]], config=TrackerConfig(search_units=units))
+            target = tracker.targets[0]
+            (pr, pc), search, reach, (gr, gc) = tracker._grid_offsets(target)
+            assert search == (radius, radius) and reach == (radius + 2, radius + 2)
+            assert list(pr) == [-2, -1, 0, 1, 2] and gr.max() == 45
+            plan = tracker._plan(np.zeros((400, 400), np.uint8), target)
+            assert np.abs(plan.offsets[plan.search]).max() == radius
+
+
 def test_refusals():
     with pytest.raises(ValueError, match="no box"):
         Tracker(np.zeros((0, 4)))
@@ -202,7 +217,7 @@ def test_refusals():
              "train_every": (0, 2.0), "target_shift": (-1, 0.5), "history": (-1, 1.0, False),
              "margin": (1, 0), "min_projection": (0, 1.5, float("nan"), "0.9"),
              "min_score": (float("inf"), float("nan"), None), "regularization": (0, -0.1, None),
-             "units": ("pixels", None), "class_weight": ("nonsense",),
+             "units": ("pixels", None), "search_units": ("grid", None), "class_weight": ("nonsense",),
              "keep_first": (1, "yes", None), "normalize": (0, "no", None)}
     assert set(wrong) | {"background_shifts"} == set(TrackerConfig.__dataclass_fields__)
     for name, values in wrong.items():
