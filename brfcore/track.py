@@ -153,7 +153,19 @@ and dropped:
     the centre as the mean of the kept cluster's densest (2 * 2 + 1)^2 box of
         target pixels (the shape the +-2 positives train for): 0.811 / 0.539;
     the search on the grid while the target is lost, in frame pixels
-        otherwise: 0.816 / 0.637.
+        otherwise: 0.816 / 0.637;
+    while lost, the box moved to the mean of the 5 best-scoring search
+        windows (no training): 0.755 / 0.633;
+    a training also rejected when its hyperplane's projection on the first
+        frame's is below 0.5 (a bound on the total drift, which the paper's
+        check of consecutive hyperplanes lets through in small steps): 0.695 /
+        0.603 / 0.755 (david 0.41 / 0.26 / 0.32).
+What is left is drift from self-labelling, the same in three sequences: the
+estimate leans (david's up to the hair, sylv's to the hand) or follows a
+copy (dollar's coupon book at frame 128), and the next positives carry the
+lean; each remedy that holds the model to the first frame costs david,
+whose face changes. Trained at the true positions the detector follows
+david at 0.99 and sylv at 0.95.
 The choices above the line (normalize, history 4, every 5th frame, shifts
 on the grid) were made from single runs; they have not been re-measured
 over starts.
