@@ -159,7 +159,16 @@ and dropped:
     a training also rejected when its hyperplane's projection on the first
         frame's is below 0.5 (a bound on the total drift, which the paper's
         check of consecutive hyperplanes lets through in small steps): 0.695 /
-        0.603 / 0.755 (david 0.41 / 0.26 / 0.32).
+        0.603 / 0.755 (david 0.41 / 0.26 / 0.32);
+    positives only the better-scoring half of the target crops under the
+        current hyperplane (a multiple-instance heuristic): 0.675 / 0.758;
+    the detections of the rejected clusters added to the next training's
+        negatives (hard negatives), over 4 starts (-1, 0 the fourth): 0.835 /
+        0.781 / 0.774 / 0.776, mean 0.791 against 0.823 without (dollar and
+        david steady at 0.97 / 0.96 from 3 starts, sylv 0.44 - 0.65: a
+        mixture that splits the target's own detections makes part of the
+        target a negative); only those at least half a window from the new
+        centre: 0.877 / 0.720 / 0.746 / 0.832, mean 0.794.
 What is left is drift from self-labelling, the same in three sequences: the
 estimate leans (david's up to the hair, sylv's to the hand) or follows a
 copy (dollar's coupon book at frame 128), and the next positives carry the
