@@ -44,6 +44,7 @@ what decides the last bits: the BLAS kernel and the libraries' versions.
 
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -230,10 +231,8 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                 runs = [score(p, gt) for p in seq["published"]]
                 results[t] = _mean(runs) | {"fps": None, "runs": len(runs)}
                 continue
-            if t == "brfcore":
-                run = lambda f, box: _run_brfcore(f, box, backend)          # noqa: E731
-            else:
-                run = lambda f, box, t=t: _run_opencv(t, f, box)            # noqa: E731
+            run = partial(_run_brfcore, backend=backend) if t == "brfcore" else \
+                partial(_run_opencv, t)
             results[t] = _run_starts(run, frames, gt, shifts)
             spread = results[t].get("precision20_starts")
             print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}"

@@ -278,10 +278,11 @@ def add_bench_arguments(p):
     p.add_argument("--trackers", nargs="+", help="tracking: only these trackers")
     p.add_argument("--max-frames", type=int, default=None,
                    help="tracking: the first N frames of each sequence")
+    from .bench_track import START_SHIFTS
     p.add_argument("--starts", type=int, default=1,
-                   help="tracking: run every tracker from N starts, the first box shifted by "
-                        "up to a pixel (1..9; default 1): scores are the means, the spread "
-                        "is listed")
+                   help=f"tracking: run every tracker from N starts, the first box shifted by "
+                        f"up to a pixel (1..{len(START_SHIFTS)}; default 1): scores are the "
+                        f"means, the spread is listed")
 
 
 def bench_from_args(args):

@@ -175,9 +175,9 @@ copy (dollar's coupon book at frame 128), and the next positives carry the
 lean; each remedy that holds the model to the first frame costs david,
 whose face changes. Trained at the true positions the detector follows
 david at 0.99 and sylv at 0.95.
-The choices above the line (normalize, history 4, every 5th frame, shifts
-on the grid) were made from single runs; they have not been re-measured
-over starts.
+The earlier choices (normalize, history 4, every 5th frame, shifts on the
+grid) were made from single runs, in the paragraphs before this one; they
+have not been re-measured over starts.
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the

@@ -217,7 +217,8 @@ def test_refusals():
              "train_every": (0, 2.0), "target_shift": (-1, 0.5), "history": (-1, 1.0, False),
              "margin": (1, 0), "min_projection": (0, 1.5, float("nan"), "0.9"),
              "min_score": (float("inf"), float("nan"), None), "regularization": (0, -0.1, None),
-             "units": ("pixels", None), "search_units": ("grid", None), "class_weight": ("nonsense",),
+             "units": ("pixels", None), "search_units": ("grid", None),
+             "class_weight": ("nonsense",),
              "keep_first": (1, "yes", None), "normalize": (0, "no", None)}
     assert set(wrong) | {"background_shifts"} == set(TrackerConfig.__dataclass_fields__)
     for name, values in wrong.items():
