@@ -23,161 +23,29 @@ The paper's tracker, per target:
             frame (its box stays, no training), and it resumes on the first
             frame with at least 2 again.
 
-Units. The Appendix gives its shifts and the search radius in pixels without
-saying of which image. units="window" (the default) reads the shifts as
-pixels of the 16 x 16 resized target (the grid the samples live on: a crop
-shifted by 2 is 2/16 of the target off, the background 3/16 .. 45/16 of it,
-the same for every target size); units="frame" reads them as pixels of the
-video frame (for a 50-pixel target they shrink by 3, and a 3-pixel
-background shift is 1 grid pixel from the target; on the first 150 frames
-of the five sequences, one run, the grid gave the better mean precision).
-search_units="frame"
-(the default) reads the search radius as the paper writes it, a "30 pixel
-neighborhood" of the video frame (9.4 grid pixels for a 51-pixel target);
-search_units="window" reads it on the grid (+-30 grid pixels, 1.9 target
-sides, for any size). The wide search was the default until the multi-start
-measurement below: it let a target jump up to two of its sides in one frame
-to a similar patch when the target itself was not found (tiger1: 68 pixels
-in one frame to the background, never to return).
-
-Online training. The paper trains "periodically" without a period: every
-5th frame here (train_every; when the target is found on it), the detection
-runs on every frame. Training every frame re-labels the positives at every
-frame's estimate, which is often a grid pixel (a sixteenth of the target) off,
-and the next hyperplane follows it. On the first 250 frames of the five
-sequences (precision at 20 px, david / dollar / faceocc / sylv / tiger1):
-decision value and every frame 0.56 / 0.44 / 1.0 / 0.98 / 0.28 (mean 0.65),
-distance and every frame 0.44 / 0.46 / 1.0 / 1.0 / 0.68, distance and every
-5th 0.64 / 0.94 / 1.0 / 1.0 / 0.24 (mean 0.76, the defaults). tiger1 swings
-between 0.24 and 0.88 on small changes (one lost frame decides it): the
-differences there are noise more than cause. Each training's samples are the
-current frame's and the first frame's (keep_first, the default: the first frame's samples are the only
-labels known to be right; without them the hyperplane followed occlusions,
-e.g. on faceocc); the 10 iterations start from the current hyperplane.
-Regularization (not in the paper): 0.01 on standardized FVs.
-
-Why it lost targets, and the two choices that fixed most of it (issue 6).
-Per-frame centre errors of the five MILTrack sequences showed two failures.
-(1) Drift, not detection: david, sylv and dollar went off by 15-25 pixels
-after some frame (david after ~110, sylv after ~530) and never came back.
-Trained at the TRUE position on the annotated frames (an oracle run, for
-diagnosis only) the same detector follows david with a 6.6-pixel mean error
-(precision 0.99): the positives placed at the tracker's own estimate (about
-a grid pixel off each time) are what moves the hyperplane off the target.
-(2) Lost for good: on tiger1 the score of the target fell below min_score by
-frame 4-5 (the whole frame's scores dropped with the blur: the 99th
-percentile from -0.65 to -1.4), so no frame was found, none trained, and the
-box stayed while the tiger left (precision 0.17). Choices (not in the paper):
-    normalize  the FV as a unit vector (L2) before standardization: a window's
-               score is (likelihood - B) / |FV| + B with B the row's bias (the
-               core still takes the dot product; the host divides by the FV's
-               length, which it fetches for training anyway). The SVM sees the
-               pattern of the fields' counts, not their overall level: tiger1
-               0.17 -> 0.89 alone.
-    history    4: each training's samples are the first frame's, the last 4
-               accepted trainings' and the current frame's (about 20 frames of
-               labels): one off estimate is a fifth of the positives, not a
-               half, and the hyperplane still follows appearance changes.
-Measured (precision at 20 px, model backend; david / sylv (first 700 frames)
-/ tiger1): the old defaults 0.71 / 0.87 / 0.17; history 4 alone 0.30 / 0.99
-/ 0.93; normalize alone 0.28 / - / 0.89; both 1.0 / 0.99 / 0.93, and on full
-sequences dollar 1.0, faceocc 0.97, sylv 0.86. Tried and dropped (same
-subset; the options have since been removed): train_every 10 or 20 (david
-0.16 / 0.04: it needs the updates), the first frame's samples weighted 3
-(david 0.53), background grid re-centred on the new position (david 0.04
-with normalize), the new centre as the score-weighted mean or the peak
-window (under the oracle david's error 12.6 / 12.4 pixels against the
-mean's 5.5). Honest caveat: the outcome is still sensitive, one bad frame
-can decide a sequence: history 8 gave sylv 0.44 and tiger1 0.39, history 3
-sylv 0.84 and tiger1 0.52 (both with normalize, full sequences).
-Full bench with these defaults (`brfcore bench tracking`, model backend, all
-frames; precision at 20 px / mean centre error in pixels): david 1.0 / 7.3,
-dollar 1.0 / 9.1, faceocc 0.97 / 8.4, sylv 0.86 / 11.4, tiger1 0.93 / 7.7,
-mean 0.952 / 8.8 (11.4 fps in Python); the paper's "Proposed" mean 0.91;
-OpenCV CSRT 0.962 / 7.0, MIL 0.75, published MILTrack 0.67 in the same run.
-sylv is the one left behind (drifts 15-20 pixels from about frame 440, the
-toy turning and changing scale, which the fixed-size box does not follow).
-Tried on sylv with normalize and history 4, all worse: regularization 0.1
-(0.64), the background grid re-centred on the new position (0.66),
-train_every 3 (0.49).
-
-Why sylv drifts. The per-frame errors and frames of sylv: the box
-slides towards the hand that holds the toy (always at its right or top
-right, so inside every target crop, the first frame's too) and, when the toy
-swings away from the hand (frames 830-865, 895-940, 1065-1160), stays on
-the hand and arm, 30-50 pixels off (38 of the 269 annotated frames beyond 20
-pixels, 36 of them after frame 800). It is the labels, not the detector:
-with the positives placed at the true position on the training frames (an
-oracle, diagnosis only) sylv reaches 0.948 (mean error 5.95 pixels), and
-over frames 0-440 the tracker's own estimate leans 3.8 pixels right (to the
-hand) on average against 0.3 under the oracle: each training's positives
-carry a little more hand, the detections reach further over it, the next
-estimate leans further. On tiger1 the oracle gives 0.90: its misses are lost
-frames (blur, no window at 0.1), not labels. Tried against the lean, full
-sequences (precision at 20 px; all dropped):
-    the new centre as the score-weighted mean of the kept cluster: sylv 0.87,
-        tiger1 0.27, david 0.39;
-    a mean shift (score-weighted, +-3 grid pixels) from the cluster's mean:
-        sylv 0.78, tiger1 0.41, david 0.76;
-    the interquartile mean of the kept cluster (per axis, robust to a tail
-        over the hand): sylv 0.58;
-    training only when the AIC picks one cluster (an unambiguous frame):
-        sylv 0.76, tiger1 0.92; the due training deferred to the next such
-        frame: sylv 0.62 (sylv needs its updates);
-    the first frame's hyperplane (the only one trained on right labels) as a
-        check: the new centre (and label) the mean of the kept windows it
-        also detects, when at least 2: sylv 0.89 (lean 0.6 pixels), tiger1
-        0.94, but david 0.30 (its face changes: the first hyperplane finds
-        few windows and pulls to them); only the label so placed (the box at
-        the cluster's mean): sylv 0.71.
-None keeps all five: the tracker is a feedback loop in which one different
-label early on changes a whole sequence (cf. history 3 / 8 above).
-
-Single runs are samples (measured in session 6). The figures above are one
-run per choice, on a machine whose OpenBLAS used its Haswell kernels. On
-this AVX-512 machine OpenBLAS takes its SkylakeX kernels: the SVM's products
-differ in their last bits, and the same code on the same frames gave sylv
-0.41 instead of 0.86 and tiger1 0.86 instead of 0.93 (OPENBLAS_CORETYPE=
-Haswell gives back 0.93). Starting from the first box shifted by one pixel
-moves whole sequences as much (tiger1 0.86 / 0.10 / 0.44 for shifts (0, 0),
-(1, 0), (0, 1)). `brfcore bench tracking --starts N` therefore runs every
-tracker, the peers too, from N shifted starts and reports the means.
-Measured over the starts (0, 0), (1, 0), (0, 1) (mean precision at 20 px of
-the five sequences, SkylakeX kernels):
-    search on the grid (the old default)        0.820 / 0.708 / 0.707, mean 0.745
-    search in frame pixels (the new default)    0.907 / 0.771 / 0.923, mean 0.867
-and dropped:
-    the first frame's samples weighing as much as all others together: with
-        the grid search 0.770 / 0.816 / 0.826, with the frame search 0.748 /
-        0.787 / 0.760 (david 0.61 / 0.52 / 0.98: its face changes);
-    the centre as the mean of the kept cluster's densest (2 * 2 + 1)^2 box of
-        target pixels (the shape the +-2 positives train for): 0.811 / 0.539;
-    the search on the grid while the target is lost, in frame pixels
-        otherwise: 0.816 / 0.637;
-    while lost, the box moved to the mean of the 5 best-scoring search
-        windows (no training): 0.755 / 0.633;
-    a training also rejected when its hyperplane's projection on the first
-        frame's is below 0.5 (a bound on the total drift, which the paper's
-        check of consecutive hyperplanes lets through in small steps): 0.695 /
-        0.603 / 0.755 (david 0.41 / 0.26 / 0.32);
-    positives only the better-scoring half of the target crops under the
-        current hyperplane (a multiple-instance heuristic): 0.675 / 0.758;
-    the detections of the rejected clusters added to the next training's
-        negatives (hard negatives), over 4 starts (-1, 0 the fourth): 0.835 /
-        0.781 / 0.774 / 0.776, mean 0.791 against 0.823 without (dollar and
-        david steady at 0.97 / 0.96 from 3 starts, sylv 0.44 - 0.65: a
-        mixture that splits the target's own detections makes part of the
-        target a negative); only those at least half a window from the new
-        centre: 0.877 / 0.720 / 0.746 / 0.832, mean 0.794.
-What is left is drift from self-labelling, the same in three sequences: the
-estimate leans (david's up to the hair, sylv's to the hand) or follows a
-copy (dollar's coupon book at frame 128), and the next positives carry the
-lean; each remedy that holds the model to the first frame costs david,
-whose face changes. Trained at the true positions the detector follows
-david at 0.99 and sylv at 0.95.
-The earlier choices (normalize, history 4, every 5th frame, shifts on the
-grid) were made from single runs, in the paragraphs before this one; they
-have not been re-measured over starts.
+Choices the paper leaves open (TrackerConfig; docs/tracking.md has the
+measurements behind each and the remedies tried and dropped):
+    units         the Appendix's target and background shifts in pixels of the
+                  16 x 16 resized target ("window", the default: a crop shifted
+                  by 2 is 2/16 of the target off, for every target size) or of
+                  the video frame ("frame")
+    search_units  the search radius in pixels of the video frame ("frame", the
+                  default: the paper's "30 pixel neighborhood") or of the grid
+                  ("window": +-30 grid pixels, 1.9 target sides)
+    train_every   the paper trains "periodically": every 5th frame here (when
+                  the target is found on it); the detection runs on every frame
+    keep_first    the first frame's samples, the only labels known to be right,
+                  are in every training
+    history       so are the last 4 accepted trainings' (about 20 frames of
+                  labels: one off estimate is a fifth of the positives)
+    normalize     the FV as a unit vector (L2) before standardization: the SVM
+                  sees the pattern of the fields' counts, not their overall
+                  level (which motion blur lowers)
+    regularization  0.01 on standardized FVs
+The 10 iterations of each training start from the current hyperplane. The
+tracker is a feedback loop (it labels its own samples): one run per sequence
+is a sample, so choices are measured over shifted starts
+(`brfcore bench tracking --starts N`).
 
 How it maps onto the core. Resizing is a resampling of the search region: each
 target's region (around its last centre, far enough for the search and the
