@@ -197,7 +197,9 @@ def cmd_track(args):
     count, frames = read_frames(args.source)
     if args.max_frames:
         count = min(count, args.max_frames)
-    params = default_track_params(len(args.box))
+    config = TrackerConfig() if args.hypotheses is None else \
+        TrackerConfig(hypotheses=args.hypotheses)
+    params = default_track_params(len(args.box), config.hypotheses)
     dictionary = None
     if args.dictionary:
         from .model import Dictionary
@@ -216,7 +218,7 @@ def cmd_track(args):
                 break
             if tracker is None:
                 tracker = Tracker(args.box, backend=args.backend, params=params,
-                                  dictionary=dictionary, config=TrackerConfig(),
+                                  dictionary=dictionary, config=config,
                                   scores=args.scores)
                 boxes.append(tracker.start(frame))
             else:
@@ -267,6 +269,9 @@ def add_commands(subparsers):
                    choices=("model", "amaranth", "icarus", "verilator"))
     p.add_argument("--scores", choices=("core", "host"), default="core",
                    help="window scores from the core's class matrix, or on the host from FVs")
+    p.add_argument("--hypotheses", type=int, default=None, metavar="N",
+                   help="hypotheses per target, 1..5 (default: TrackerConfig's; "
+                        "fewer fit more targets in one core frame)")
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one)")
     p.add_argument("--quiet", action="store_true", help="no progress line")

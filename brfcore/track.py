@@ -92,8 +92,11 @@ from .model.classify import scale_dot_product
 from .params import CoreParams
 
 __all__ = ["TrackerConfig", "Tracker", "TargetState", "track_sequence", "cluster_detections",
-           "fit_svm", "hyperplane_projection", "resample_region", "default_track_params",
-           "BACKGROUND_SHIFTS"]
+           "density_mode", "fit_svm", "hyperplane_projection", "resample_region",
+           "default_track_params", "BACKGROUND_SHIFTS", "HYPOTHESIS_SHIFTS"]
+
+# the hypotheses' starts: the given box shifted by (dx, dy) frame pixels
+HYPOTHESIS_SHIFTS = ((0, 0), (1, 1), (-1, -1), (1, -1), (-1, 1))
 
 BACKGROUND_SHIFTS = (3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 22, 24,
                      26, 28, 30, 32, 35, 38, 41, 45)
@@ -129,6 +132,18 @@ class TrackerConfig:
                       overall activity (the core's dot product, divided by |FV|)
     history           samples of the last `history` accepted trainings kept and
                       trained on with the current frame's (and the first's)
+    update_rate       an accepted training moves the hyperplane this share of the
+                      way to the new one (1: replaced, the paper's)
+    centre            the new centre: "mean" of the kept cluster's target pixels
+                      (the paper's) or "mode" of their density (mean shift from
+                      the last centre, Gaussian kernel of mode_sigma grid pixels)
+    mode_sigma        that kernel's standard deviation
+    hypotheses        each target tracked as this many hypotheses (not in the
+                      paper), started from its box shifted by the first of
+                      HYPOTHESIS_SHIFTS; the target's centre is their median
+    resync            a hypothesis farther than this many target sides (the
+                      shorter) from the median is moved onto it, its classifier
+                      kept
     """
     window: int = 16
     target_shift: int = 2
@@ -149,6 +164,11 @@ class TrackerConfig:
     normalize: bool = True
     history: int = 4
     search_units: str = "frame"
+    update_rate: float = 1.0
+    centre: str = "mean"
+    mode_sigma: float = 2.0
+    hypotheses: int = 1
+    resync: float = 0.25
 
     def __post_init__(self):
         def integer(name, low):
@@ -190,6 +210,14 @@ class TrackerConfig:
         real("min_projection", "0 < min_projection <= 1", lambda v: 0 < v <= 1)
         real("min_score", "a finite number", lambda v: True)
         real("regularization", "a finite number > 0", lambda v: v > 0)
+        real("update_rate", "0 < update_rate <= 1", lambda v: 0 < v <= 1)
+        real("mode_sigma", "a finite number > 0", lambda v: v > 0)
+        real("resync", "a finite number > 0", lambda v: v > 0)
+        integer("hypotheses", 1)
+        if self.hypotheses > len(HYPOTHESIS_SHIFTS):
+            raise ValueError(f"hypotheses = {self.hypotheses} is out of range: allowed an "
+                             f"integer 1..{len(HYPOTHESIS_SHIFTS)}")
+        choice("centre", ("mean", "mode"))
         choice("units", ("window", "frame"))
         choice("search_units", ("window", "frame"))
         choice("class_weight", ("balanced", "sample"))
@@ -197,10 +225,10 @@ class TrackerConfig:
         choice("normalize", (True, False))
 
 
-def default_track_params(num_targets=1):
+def default_track_params(num_targets=1, hypotheses=1):
     """The core configuration the tracker uses by default: the paper's core
-    (K = 100, W = 4, 640 x 512 frames) with a class row per target."""
-    return CoreParams(num_classes=max(2, min(256, num_targets)))
+    (K = 100, W = 4, 640 x 512 frames) with a class row per hypothesis."""
+    return CoreParams(num_classes=max(2, min(256, num_targets * hypotheses)))
 
 
 # -- resampling ------------------------------------------------------------------------------
@@ -300,6 +328,25 @@ def cluster_detections(points, previous, *, max_components=4, seed=0):
     return labels == keep, gmm.n_components
 
 
+def density_mode(points, start, sigma, *, steps=30, tol=1e-3):
+    """The mode of the points' density under a Gaussian kernel of `sigma`,
+    found by mean shift from `start` (the mode nearest it: a cluster that
+    holds two objects, or a tail over a neighbour, gives the one the start is
+    on, where the mean would lie between them). The points' mean when no point
+    is within reach of the kernel (all weights underflow)."""
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    x = np.asarray(start, np.float64)
+    for _ in range(steps):
+        weight = np.exp(-((points - x) ** 2).sum(axis=1) / (2 * sigma * sigma))
+        if weight.sum() < 1e-9:
+            return points.mean(axis=0)
+        moved = weight @ points / weight.sum()
+        if np.abs(moved - x).max() < tol:
+            return moved
+        x = moved
+    return x
+
+
 # -- the tracker -----------------------------------------------------------------------------
 
 @dataclass
@@ -371,22 +418,28 @@ class Tracker:
         if scores not in ("core", "host"):
             raise ValueError(f"scores = {scores!r}: allowed 'core' or 'host'")
         self.config, self.scores = config, scores
+        n = config.hypotheses
+        shifts = np.array(HYPOTHESIS_SHIFTS[:n] * len(boxes), np.float64)
+        hypotheses = np.repeat(boxes, n, axis=0)
+        hypotheses[:, :2] += shifts
         if core is None:
-            params = default_track_params(len(boxes)) if params is None else params
+            params = default_track_params(len(boxes), n) if params is None else params
             core = open_core(backend, params)
             if dictionary is None:
                 from .model import default_dictionary
                 dictionary = default_dictionary()
             core.load_dictionary(dictionary)
         self.core, self.params = core, core.params
-        if scores == "core" and len(boxes) > self.params.num_classes:
-            raise ValueError(f"{len(boxes)} targets need a class row each: the core has "
-                             f"num_classes = {self.params.num_classes}")
+        if scores == "core" and len(hypotheses) > self.params.num_classes:
+            raise ValueError(f"{len(boxes)} targets of {n} hypotheses need a class row each: "
+                             f"the core has num_classes = {self.params.num_classes}")
         if config.window // 2 > self.params.max_quadrant:
             raise ValueError(f"window = {config.window} needs max_quadrant >= "
                              f"{config.window // 2}, the core has {self.params.max_quadrant}")
         win = config.window
-        self.targets = [TargetState(box.copy(), (win / box[3], win / box[2])) for box in boxes]
+        # hypothesis k of target t is targets[t * hypotheses + k]
+        self.targets = [TargetState(box.copy(), (win / box[3], win / box[2]))
+                        for box in hypotheses]
         self.frame_index = -1
         self.mosaic_shape = None
         self.requests_per_frame = 0
@@ -549,7 +602,25 @@ class Tracker:
             found = self._detect(j, target, plan, frame, rows)
             if found is not None and self.frame_index % self.config.train_every == 0:
                 self._train(target, plan, frame, rows, found, first=False)
+        self._resync()
         return self.boxes
+
+    def _hypotheses(self):
+        """(T, hypotheses, 4) boxes and their centres' median (T, 2) (x, y)."""
+        boxes = np.array([t.box for t in self.targets]).reshape(-1, self.config.hypotheses, 4)
+        return boxes, np.median(boxes[..., :2] + boxes[..., 2:] / 2, axis=1)
+
+    def _resync(self):
+        """A hypothesis too far from its target's median is moved onto it (the
+        median stays: it is moved onto the median of each coordinate)."""
+        n = self.config.hypotheses
+        if n == 1:
+            return
+        boxes, median = self._hypotheses()
+        for t, (hyp, centre) in enumerate(zip(boxes, median)):
+            for k, box in enumerate(hyp):
+                if np.hypot(*(box[:2] + box[2:] / 2 - centre)) > self.config.resync * box[2:].min():
+                    self.targets[t * n + k].box[:2] = centre - box[2:] / 2
 
     def _detect(self, j, target, plan, frame, rows):
         """Move the target to its kept cluster's mean; the offset, or None if lost.
@@ -567,7 +638,11 @@ class Tracker:
             target.lost = True
             return None
         target.lost = False
-        dr, dc = points[keep].mean(axis=0)
+        cluster = points[keep]
+        if c.centre == "mode":
+            dr, dc = density_mode(cluster, (0.0, 0.0), c.mode_sigma)
+        else:
+            dr, dc = cluster.mean(axis=0)
         sy, sx = target.scale
         target.box[0] += dc / sx
         target.box[1] += dr / sy
@@ -626,6 +701,9 @@ class Tracker:
         if target.w is not None and hyperplane_projection(w, target.w) < c.min_projection:
             target.rejected += 1
             return
+        if not first and target.w is not None and c.update_rate < 1:
+            w = (1 - c.update_rate) * target.w + c.update_rate * w
+            b = (1 - c.update_rate) * target.b + c.update_rate * b
         target.w, target.b = w, b
         target.trained += 1
         if not first and c.history:
@@ -634,19 +712,26 @@ class Tracker:
     # public ------------------------------------------------------------------------------------
     @property
     def boxes(self):
-        return np.array([t.box for t in self.targets])
+        """(T, 4): each target's box, at its hypotheses' median centre."""
+        if self.config.hypotheses == 1:
+            return np.array([t.box for t in self.targets])
+        boxes, median = self._hypotheses()
+        size = boxes[:, 0, 2:]
+        return np.c_[median - size / 2, size]
 
     @property
     def lost(self):
-        return np.array([t.lost for t in self.targets])
+        """(T,): a target is lost when most of its hypotheses are."""
+        lost = np.array([t.lost for t in self.targets]).reshape(-1, self.config.hypotheses)
+        return lost.mean(axis=1) > 0.5
 
     def start(self, frame):
         """Train on the first frame; the boxes as given."""
         shape = np.shape(frame)[:2]
-        for t in self.targets:
-            r, c = t.centre
+        for box in self.boxes:
+            c, r = box[:2] + box[2:] / 2
             if not (0 <= r < shape[0] and 0 <= c < shape[1]):
-                raise ValueError(f"box {t.box.tolist()} has its centre outside the "
+                raise ValueError(f"box {box.tolist()} has its centre outside the "
                                  f"{shape[1]} x {shape[0]} frame")
         self.frame_index = 0
         return self._step(frame, first=True)

@@ -8,8 +8,9 @@ import pytest
 
 from brfcore import CoreParams
 from conftest import learned_dictionary
-from brfcore.track import (Tracker, TrackerConfig, cluster_detections, fit_svm,
-                           hyperplane_projection, resample_region, track_sequence)
+from brfcore.track import (HYPOTHESIS_SHIFTS, Tracker, TrackerConfig, cluster_detections,
+                           density_mode, fit_svm, hyperplane_projection, resample_region,
+                           track_sequence)
 
 
 def _texture(name, size, at=(0, 0)):
@@ -55,9 +56,10 @@ def one_target():
     return synthetic_clip(14, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
 
 
-def test_tracks_a_real_texture_over_a_real_background(one_target):
+@pytest.mark.parametrize("centre", ["mean", "mode"])
+def test_tracks_a_real_texture_over_a_real_background(one_target, centre):
     clip, truth = one_target
-    boxes, lost = track_sequence(clip, truth[0])
+    boxes, lost = track_sequence(clip, truth[0], config=TrackerConfig(centre=centre))
     err = _centre_error(boxes, truth)[:, 0]
     assert err.max() < 6 and err.mean() < 3, err.round(1)
     assert not lost.any()
@@ -93,6 +95,34 @@ def test_twenty_targets_share_one_core_call_per_frame():
     assert np.median(err) < 3 and (err[-1] < 8).all(), err[-1].round(1)
 
 
+def test_hypotheses_share_the_core_call_and_a_stray_one_is_moved_back(one_target):
+    """hypotheses = 3: the target is three hypotheses (class rows) started one
+    pixel apart, in the same core call; its box is their median centre, and a
+    hypothesis moved 30 pixels off is put back onto the median."""
+    clip, truth = one_target
+    tracker = Tracker(truth[0], config=TrackerConfig(hypotheses=3))
+    assert tracker.params.num_classes == 3 and len(tracker.targets) == 3
+    assert np.array_equal(tracker.start(clip[0]), truth[0])
+    starts = np.array([t.box[:2] for t in tracker.targets]) - truth[0, 0, :2]
+    assert np.array_equal(starts, HYPOTHESIS_SHIFTS[:3])
+    boxes = [truth[0]]
+    for n, frame in enumerate(clip[1:], 1):
+        if n == 4:
+            tracker.targets[2].box[0] += 55
+        boxes.append(tracker.update(frame))
+        centres = np.array([t.box[:2] + t.box[2:] / 2 for t in tracker.targets])
+        median = np.median(centres, axis=0)
+        assert np.allclose(tracker.boxes[0, :2] + tracker.boxes[0, 2:] / 2, median)
+        assert (np.hypot(*(centres - median).T) <= 0.25 * 36 + 1e-9).all()
+        assert tracker.process_calls == n + 1
+    err = _centre_error(np.array(boxes), truth)[:, 0]
+    assert err.max() < 6, err.round(1)
+    assert not tracker.lost.any()
+    with pytest.raises(ValueError, match="3 hypotheses need a class row each"):
+        Tracker(truth[0].repeat(2, 0), config=TrackerConfig(hypotheses=3),
+                params=CoreParams(num_classes=4))
+
+
 def test_aic_picks_the_clusters_and_the_nearest_is_kept():
     rng = np.random.default_rng(0)
     near = rng.normal([0, 0], 1.0, (60, 2))
@@ -105,6 +135,45 @@ def test_aic_picks_the_clusters_and_the_nearest_is_kept():
     keep, n = cluster_detections(np.round(np.r_[near, far]), (9, -8))     # nearest wins
     assert keep[60:].mean() > 0.95 and keep[:60].mean() < 0.05
     assert cluster_detections(np.zeros((0, 2)), (0, 0))[0].size == 0
+
+
+def test_density_mode_is_the_mode_the_start_is_on():
+    """Two blobs a cluster may hold (a copy separating from the target, or a
+    tail over a neighbour): the mean lies between them, the mode found from
+    the last centre is the blob it is on."""
+    rng = np.random.default_rng(3)
+    target = rng.normal([0, 0], 1.0, (40, 2))
+    copy = rng.normal([0, 7], 1.0, (40, 2))
+    points = np.round(np.r_[target, copy])
+    assert abs(points.mean(axis=0)[1] - 3.5) < 1
+    for start, blob in (((0.5, 0.5), target), ((0, 6), copy)):
+        mode = density_mode(points, start, 2.0)
+        assert np.abs(mode - blob.mean(axis=0)).max() < 0.6, (start, mode)
+    # a tail (a few target pixels over the hand) pulls the mean, not the mode
+    tail = np.r_[np.round(target), [[0, c] for c in range(3, 9)] * 2]
+    assert tail.mean(axis=0)[1] > 0.9 and abs(density_mode(tail, (0, 0), 2.0)[1]) < 0.5
+    # no point within the kernel's reach: the mean
+    assert np.allclose(density_mode(points, (500, 500), 2.0), points.mean(axis=0))
+
+
+def test_update_rate_moves_the_hyperplane_part_of_the_way(one_target):
+    """update_rate r: an accepted training leaves (1 - r) old + r new; the first
+    frame's training and the detection before it are the same for any r."""
+    clip, truth = one_target
+    runs = {}
+    for rate in (1.0, 0.25):
+        tracker = Tracker(truth[0], config=TrackerConfig(update_rate=rate, train_every=1))
+        tracker.start(clip[0])
+        first = (tracker.targets[0].w.copy(), tracker.targets[0].b)
+        tracker.update(clip[1])
+        t = tracker.targets[0]
+        assert t.trained == 2
+        runs[rate] = (first, (t.w.copy(), t.b), t.box.copy())
+    (w0, b0), (w1, b1), box = runs[1.0]
+    (v0, c0), (v1, c1), box_r = runs[0.25]
+    assert np.array_equal(w0, v0) and np.array_equal(box, box_r)
+    assert np.allclose(v1, 0.75 * w0 + 0.25 * w1) and c1 == pytest.approx(0.75 * b0 + 0.25 * b1)
+    assert not np.allclose(v1, w1)
 
 
 def test_online_svm_and_the_projection_rule():
@@ -219,7 +288,10 @@ def test_refusals():
              "min_score": (float("inf"), float("nan"), None), "regularization": (0, -0.1, None),
              "units": ("pixels", None), "search_units": ("grid", None),
              "class_weight": ("nonsense",),
-             "keep_first": (1, "yes", None), "normalize": (0, "no", None)}
+             "keep_first": (1, "yes", None), "normalize": (0, "no", None),
+             "update_rate": (0, 1.5, None), "centre": ("median", None),
+             "mode_sigma": (0, -1.0, float("nan")), "hypotheses": (0, 6, 2.5, True),
+             "resync": (0, -1.0, None)}
     assert set(wrong) | {"background_shifts"} == set(TrackerConfig.__dataclass_fields__)
     for name, values in wrong.items():
         for value in values:
@@ -264,6 +336,12 @@ def test_track_command_writes_boxes_and_frames(tmp_path, one_target, capsys):
                  "-o", str(csv), "--quiet"]) == 0
     lines = csv.read_text().splitlines()
     assert lines[0] == "frame,target,x,y,w,h,lost" and len(lines) == 1 + 2 * 5
+    # hypotheses per target: 2 of them, or a clear refusal of 9
+    assert main(["track", str(src), "--box", f"{x},{y},{w},{h}", "-o", str(out),
+                 "--hypotheses", "2", "--quiet"]) == 0
+    assert _centre_error(np.loadtxt(out, delimiter=","), truth[:5, 0]).max() < 6
+    assert main(["track", str(src), "--box", f"{x},{y},{w},{h}", "--hypotheses", "9"]) == 2
+    assert "hypotheses = 9 is out of range: allowed an integer 1..5" in capsys.readouterr().err
     assert main(["track", str(tmp_path / "nothing"), "--box", "1,1,4,4"]) == 2
     assert "no such file" in capsys.readouterr().err
     with pytest.raises(SystemExit):
