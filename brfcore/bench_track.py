@@ -39,7 +39,8 @@ or its Haswell kernels (OPENBLAS_CORETYPE=Haswell, what an AVX2 machine
 gets) differ in the last bits of the SVM's products, and brfcore's sylv went
 from 0.86 to 0.41. One run per sequence is a sample, not a measurement; the
 starts measure the spread, for every tracker alike. "environment" records
-what decides the last bits: the BLAS kernel and the libraries' versions.
+what decides the last bits: the BLAS kernel and the libraries' versions;
+"brfcore_config" the tracker's parameters (TrackerConfig) it ran with.
 """
 
 import sys
@@ -247,5 +248,9 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
     doc["backend"] = backend
     doc["starts"] = [list(v) for v in shifts]
     doc["environment"] = environment()
+    if "brfcore" in trackers:
+        from dataclasses import asdict
+        from .track import TrackerConfig
+        doc["brfcore_config"] = asdict(TrackerConfig())
     doc["runtime_s"] = round(time.perf_counter() - begin, 1)
     return doc

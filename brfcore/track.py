@@ -42,6 +42,11 @@ measurements behind each and the remedies tried and dropped):
                   sees the pattern of the fields' counts, not their overall
                   level (which motion blur lowers)
     regularization  0.01 on standardized FVs
+    hypotheses    3: each target is tracked as three hypotheses started one
+                  pixel apart (regions of the same core call), its box their
+                  median centre; one that strays a quarter of the target's
+                  side from it is moved back (the tracker is chaotic: a
+                  one-pixel shift of the start changes whole sequences)
 The 10 iterations of each training start from the current hyperplane. The
 tracker is a feedback loop (it labels its own samples): one run per sequence
 is a sample, so choices are measured over shifted starts
@@ -167,7 +172,7 @@ class TrackerConfig:
     update_rate: float = 1.0
     centre: str = "mean"
     mode_sigma: float = 2.0
-    hypotheses: int = 1
+    hypotheses: int = 3
     resync: float = 0.25
 
     def __post_init__(self):

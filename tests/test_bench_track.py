@@ -64,7 +64,8 @@ def test_bench_tracking_json(tmp_path, capsys):
 
 def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
     """--starts N: every tracker from N first boxes (shifted by a pixel at most),
-    the scores their means, each run's precision listed, the environment recorded."""
+    the scores their means, each run's precision listed, the environment and the
+    tracker's parameters recorded."""
     from brfcore.bench_track import START_SHIFTS, run_benchmark
     from brfcore.cli import main
     clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
@@ -81,6 +82,9 @@ def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
     env = doc["environment"]
     assert set(env["versions"]) >= {"numpy", "scipy", "scikit-learn"}
     assert env["versions"]["numpy"] == np.__version__ and env["blas"]
+    from brfcore.track import TrackerConfig
+    assert doc["brfcore_config"]["hypotheses"] == TrackerConfig().hypotheses
+    assert set(doc["brfcore_config"]) == set(TrackerConfig.__dataclass_fields__)
     for bad in (0, len(START_SHIFTS) + 1, True):
         with pytest.raises(ValueError, match="starts"):
             run_benchmark(tmp_path, trackers=("brfcore",), starts=bad)

@@ -79,7 +79,8 @@ def test_twenty_targets_share_one_core_call_per_frame():
     clip, truth = synthetic_clip(3, (260, 330), targets, seed=2)
     calls = []
     params = CoreParams(num_fields=32, num_classes=20)          # K = 32: a shorter test
-    tracker = Tracker(truth[0], params=params, dictionary=learned_dictionary(params))
+    tracker = Tracker(truth[0], params=params, dictionary=learned_dictionary(params),
+                      config=TrackerConfig(hypotheses=1))      # 60 regions would not fit
     process = tracker.core.process
 
     def counting(frames, requests, want_fv=None):
@@ -118,6 +119,10 @@ def test_hypotheses_share_the_core_call_and_a_stray_one_is_moved_back(one_target
     err = _centre_error(np.array(boxes), truth)[:, 0]
     assert err.max() < 6, err.round(1)
     assert not tracker.lost.any()
+    for lost, majority in (((True, False, False), False), ((True, False, True), True)):
+        for t, flag in zip(tracker.targets, lost):
+            t.lost = flag
+        assert tracker.lost.tolist() == [majority]               # most of them lost
     with pytest.raises(ValueError, match="3 hypotheses need a class row each"):
         Tracker(truth[0].repeat(2, 0), config=TrackerConfig(hypotheses=3),
                 params=CoreParams(num_classes=4))
@@ -162,7 +167,8 @@ def test_update_rate_moves_the_hyperplane_part_of_the_way(one_target):
     clip, truth = one_target
     runs = {}
     for rate in (1.0, 0.25):
-        tracker = Tracker(truth[0], config=TrackerConfig(update_rate=rate, train_every=1))
+        tracker = Tracker(truth[0], config=TrackerConfig(update_rate=rate, train_every=1,
+                                                           hypotheses=1))
         tracker.start(clip[0])
         first = (tracker.targets[0].w.copy(), tracker.targets[0].b)
         tracker.update(clip[1])
@@ -199,7 +205,8 @@ def test_training_is_rejected_when_the_hyperplane_turns(one_target):
     clip, truth = one_target
     runs = {}
     for p in (0.9999, 1e-9, 0.9):
-        tracker = Tracker(truth[0], config=TrackerConfig(min_projection=p, train_every=1))
+        tracker = Tracker(truth[0], config=TrackerConfig(min_projection=p, train_every=1,
+                                                             hypotheses=1))
         tracker.start(clip[0])
         first = tracker.targets[0].w.copy()
         for f in clip[1:6]:
@@ -210,7 +217,7 @@ def test_training_is_rejected_when_the_hyperplane_turns(one_target):
     assert runs[1e-9][:2] == (0, 6) and runs[1e-9][2] < 0.9999
     assert runs[0.9][1] >= 4
     # the default trains periodically: on frames 0 and 5 of 0..5
-    tracker = Tracker(truth[0])
+    tracker = Tracker(truth[0], config=TrackerConfig(hypotheses=1))
     tracker.start(clip[0])
     trainings = []
     for f in clip[1:6]:
@@ -228,7 +235,7 @@ def test_lost_below_the_score_and_resumes_on_two_detections(one_target):
     for f, box in zip(frames[4:7], truth[4:7, 0]):
         x, y, w, h = box.astype(int)
         f[max(0, y - 10):y + h + 10, max(0, x - 10):x + w + 10] = 128
-    tracker = Tracker(truth[0])
+    tracker = Tracker(truth[0], config=TrackerConfig(hypotheses=1))
     tracker.start(frames[0])
     states = []
     for f in frames[1:]:
@@ -306,7 +313,7 @@ def test_refusals():
 
 def test_regions_that_do_not_fit_one_frame_are_refused():
     params = CoreParams(max_width=64, max_height=64, num_classes=4)
-    tracker = Tracker([[10, 10, 16, 16]] * 3, params=params)
+    tracker = Tracker([[10, 10, 16, 16]] * 3, params=params, config=TrackerConfig(hypotheses=1))
     with pytest.raises(ValueError, match=r"max_width|up to 64 x 64"):
         tracker.start(np.zeros((120, 160), np.uint8))
 
@@ -350,7 +357,8 @@ def test_track_command_writes_boxes_and_frames(tmp_path, one_target, capsys):
 
 SIM = CoreParams(max_width=32, max_height=32, num_fields=8, num_classes=2, max_quadrant=8,
                  mem_burst=4, mem_pending=2, request_depth=64)
-SIM_CONFIG = TrackerConfig(search=1, target_shift=1, background_shifts=(3,), iterations=10)
+SIM_CONFIG = TrackerConfig(search=1, target_shift=1, background_shifts=(3,), iterations=10,
+                           hypotheses=1)
 
 
 def test_simulated_core_gives_the_model_boxes(one_target):
