@@ -176,11 +176,13 @@ class TrackerConfig:
     resync: float = 0.25
 
     def __post_init__(self):
-        def integer(name, low):
+        def integer(name, low, high=None):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or \
+                    value < low or (high is not None and value > high):
+                allowed = f">= {low}" if high is None else f"{low}..{high}"
                 raise ValueError(f"{name} = {value!r} is out of range: allowed an integer "
-                                 f">= {low}")
+                                 f"{allowed}")
 
         def choice(name, allowed):
             value = getattr(self, name)
@@ -218,10 +220,7 @@ class TrackerConfig:
         real("update_rate", "0 < update_rate <= 1", lambda v: 0 < v <= 1)
         real("mode_sigma", "a finite number > 0", lambda v: v > 0)
         real("resync", "a finite number > 0", lambda v: v > 0)
-        integer("hypotheses", 1)
-        if self.hypotheses > len(HYPOTHESIS_SHIFTS):
-            raise ValueError(f"hypotheses = {self.hypotheses} is out of range: allowed an "
-                             f"integer 1..{len(HYPOTHESIS_SHIFTS)}")
+        integer("hypotheses", 1, len(HYPOTHESIS_SHIFTS))
         choice("centre", ("mean", "mode"))
         choice("units", ("window", "frame"))
         choice("search_units", ("window", "frame"))
@@ -624,7 +623,8 @@ class Tracker:
         boxes, median = self._hypotheses()
         for t, (hyp, centre) in enumerate(zip(boxes, median)):
             for k, box in enumerate(hyp):
-                if np.hypot(*(box[:2] + box[2:] / 2 - centre)) > self.config.resync * box[2:].min():
+                reach = self.config.resync * box[2:].min()
+                if np.hypot(*(box[:2] + box[2:] / 2 - centre)) > reach:
                     self.targets[t * n + k].box[:2] = centre - box[2:] / 2
 
     def _detect(self, j, target, plan, frame, rows):
