@@ -46,7 +46,11 @@ measurements behind each and the remedies tried and dropped):
                   pixel apart (regions of the same core call), its box their
                   median centre; one that strays a quarter of the target's
                   side from it is moved back (the tracker is chaotic: a
-                  one-pixel shift of the start changes whole sequences)
+                  one-pixel shift of the start changes whole sequences); the
+                  median is of the hypotheses found on the frame, a lost one
+                  (its box left behind) has no vote
+    train_stagger 2: the hypotheses train on different frames (hypothesis k
+                  2k frames before the first, modulo train_every)
 The 10 iterations of each training start from the current hyperplane. The
 tracker is a feedback loop (it labels its own samples): one run per sequence
 is a sample, so choices are measured over shifted starts
@@ -145,10 +149,15 @@ class TrackerConfig:
     mode_sigma        that kernel's standard deviation
     hypotheses        each target tracked as this many hypotheses (not in the
                       paper), started from its box shifted by the first of
-                      HYPOTHESIS_SHIFTS; the target's centre is their median
+                      HYPOTHESIS_SHIFTS; the target's centre is the median of
+                      those found on the frame (of all when none is)
     resync            a hypothesis farther than this many target sides (the
                       shorter) from the median is moved onto it, its classifier
                       kept
+    train_stagger     hypothesis k trains train_stagger * k frames (mod
+                      train_every) before the first: their trainings fall on
+                      different frames, their self-made labels less alike (0:
+                      all on the same frames)
     """
     window: int = 16
     target_shift: int = 2
@@ -174,6 +183,7 @@ class TrackerConfig:
     mode_sigma: float = 2.0
     hypotheses: int = 3
     resync: float = 0.25
+    train_stagger: int = 2
 
     def __post_init__(self):
         def integer(name, low, high=None):
@@ -202,6 +212,7 @@ class TrackerConfig:
             integer(name, 1)
         integer("target_shift", 0)
         integer("history", 0)
+        integer("train_stagger", 0)
         integer("margin", 2)                    # a patch reaches 2 pixels beyond its pixel
         if self.window % 2:
             raise ValueError(f"window = {self.window} must be even (four equal quadrants): "
@@ -467,7 +478,8 @@ class Tracker:
         reach = (sr + int(np.abs(pr).max()), sc + int(np.abs(pc).max()))
         v = np.array(c.background_shifts)
         grid = np.r_[-v[::-1], 0, v]
-        gr, gc = np.unique(np.round(grid * sy).astype(int)), np.unique(np.round(grid * sx).astype(int))
+        gr = np.unique(np.round(grid * sy).astype(int))
+        gc = np.unique(np.round(grid * sx).astype(int))
         return (pr, pc), (sr, sc), reach, (gr, gc)
 
     def _plan(self, frame, target):
@@ -604,19 +616,33 @@ class Tracker:
                 self._train(target, plan, frame, rows, (0.0, 0.0), first=True)
                 continue
             found = self._detect(j, target, plan, frame, rows)
-            if found is not None and self.frame_index % self.config.train_every == 0:
+            if found is not None and self._trains_now(j):
                 self._train(target, plan, frame, rows, found, first=False)
         self._resync()
         return self.boxes
 
+    def _trains_now(self, j):
+        """Whether class row j trains on this frame: every train_every-th frame,
+        hypothesis k of a target train_stagger * k frames before hypothesis 0."""
+        c = self.config
+        k = j % c.hypotheses
+        return (self.frame_index + k * c.train_stagger) % c.train_every == 0
+
     def _hypotheses(self):
-        """(T, hypotheses, 4) boxes and their centres' median (T, 2) (x, y)."""
-        boxes = np.array([t.box for t in self.targets]).reshape(-1, self.config.hypotheses, 4)
-        return boxes, np.median(boxes[..., :2] + boxes[..., 2:] / 2, axis=1)
+        """(T, hypotheses, 4) boxes and each target's median centre (T, 2) (x, y):
+        the median of its hypotheses found on the last frame (a lost one's box
+        stayed where the target was), of all of them when none was found."""
+        n = self.config.hypotheses
+        boxes = np.array([t.box for t in self.targets]).reshape(-1, n, 4)
+        found = ~np.array([t.lost for t in self.targets]).reshape(-1, n)
+        found[~found.any(axis=1)] = True
+        centres = _box_centres(boxes)
+        median = np.array([np.median(c[f], axis=0) for c, f in zip(centres, found)])
+        return boxes, median
 
     def _resync(self):
-        """A hypothesis too far from its target's median is moved onto it (the
-        median stays: it is moved onto the median of each coordinate)."""
+        """A hypothesis too far from its target's median centre is moved onto it,
+        its classifier kept (a lost one too: it resumes where the others are)."""
         n = self.config.hypotheses
         if n == 1:
             return
@@ -624,7 +650,7 @@ class Tracker:
         for t, (hyp, centre) in enumerate(zip(boxes, median)):
             for k, box in enumerate(hyp):
                 reach = self.config.resync * box[2:].min()
-                if np.hypot(*(box[:2] + box[2:] / 2 - centre)) > reach:
+                if np.hypot(*(_box_centres(box) - centre)) > reach:
                     self.targets[t * n + k].box[:2] = centre - box[2:] / 2
 
     def _detect(self, j, target, plan, frame, rows):
@@ -734,7 +760,7 @@ class Tracker:
         """Train on the first frame; the boxes as given."""
         shape = np.shape(frame)[:2]
         for box in self.boxes:
-            c, r = box[:2] + box[2:] / 2
+            c, r = _box_centres(box)
             if not (0 <= r < shape[0] and 0 <= c < shape[1]):
                 raise ValueError(f"box {box.tolist()} has its centre outside the "
                                  f"{shape[1]} x {shape[0]} frame")
@@ -747,6 +773,12 @@ class Tracker:
             raise RuntimeError("start() the tracker on the first frame before update()")
         self.frame_index += 1
         return self._step(frame, first=False)
+
+
+def _box_centres(boxes):
+    """The centres (x, y) of boxes (..., 4) given as x, y, w, h."""
+    boxes = np.asarray(boxes)
+    return boxes[..., :2] + boxes[..., 2:] / 2
 
 
 def _grey(frame):

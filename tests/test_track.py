@@ -98,8 +98,8 @@ def test_twenty_targets_share_one_core_call_per_frame():
 
 def test_hypotheses_share_the_core_call_and_a_stray_one_is_moved_back(one_target):
     """hypotheses = 3: the target is three hypotheses (class rows) started one
-    pixel apart, in the same core call; its box is their median centre, and a
-    hypothesis moved 30 pixels off is put back onto the median."""
+    pixel apart, in the same core call; its box is the median centre of those
+    found, and a hypothesis moved 55 pixels off is put back onto it."""
     clip, truth = one_target
     tracker = Tracker(truth[0], config=TrackerConfig(hypotheses=3))
     assert tracker.params.num_classes == 3 and len(tracker.targets) == 3
@@ -119,6 +119,12 @@ def test_hypotheses_share_the_core_call_and_a_stray_one_is_moved_back(one_target
     err = _centre_error(np.array(boxes), truth)[:, 0]
     assert err.max() < 6, err.round(1)
     assert not tracker.lost.any()
+    # a lost hypothesis (its box left behind) has no vote: the median is the found ones'
+    tracker.targets[1].box[:2] += (40, -30)
+    tracker.targets[1].lost = True
+    found = np.array([tracker.targets[k].box[:2] + tracker.targets[k].box[2:] / 2
+                      for k in (0, 2)])
+    assert np.allclose(tracker.boxes[0, :2] + tracker.boxes[0, 2:] / 2, found.mean(axis=0))
     for lost, majority in (((True, False, False), False), ((True, False, True), True)):
         for t, flag in zip(tracker.targets, lost):
             t.lost = flag
@@ -126,6 +132,26 @@ def test_hypotheses_share_the_core_call_and_a_stray_one_is_moved_back(one_target
     with pytest.raises(ValueError, match="3 hypotheses need a class row each"):
         Tracker(truth[0].repeat(2, 0), config=TrackerConfig(hypotheses=3),
                 params=CoreParams(num_classes=4))
+
+
+@pytest.mark.parametrize("stagger", [0, 2])
+def test_hypotheses_train_on_staggered_frames(one_target, stagger):
+    """Hypothesis k trains on the frames where (frame + k * train_stagger) is a
+    multiple of train_every (when found): 0, 5, 10 / 3, 8, 13 / 1, 6, 11 for 2."""
+    clip, truth = one_target
+    config = TrackerConfig(hypotheses=3, train_stagger=stagger, min_projection=0.01)
+    tracker = Tracker(truth[0], config=config)
+    tracker.start(clip[0])
+    trained = {k: [] for k in range(3)}
+    for n, frame in enumerate(clip[1:], 1):
+        before = [t.trained + t.rejected for t in tracker.targets]
+        tracker.update(frame)
+        for k, t in enumerate(tracker.targets):
+            assert not t.lost
+            if t.trained + t.rejected > before[k]:
+                trained[k].append(n)
+    assert trained == {k: [n for n in range(1, len(clip)) if (n + k * stagger) % 5 == 0]
+                       for k in range(3)}
 
 
 def test_aic_picks_the_clusters_and_the_nearest_is_kept():
@@ -298,7 +324,7 @@ def test_refusals():
              "keep_first": (1, "yes", None), "normalize": (0, "no", None),
              "update_rate": (0, 1.5, None), "centre": ("median", None),
              "mode_sigma": (0, -1.0, float("nan")), "hypotheses": (0, 6, 2.5, True),
-             "resync": (0, -1.0, None)}
+             "resync": (0, -1.0, None), "train_stagger": (-1, 1.5, None)}
     assert set(wrong) | {"background_shifts"} == set(TrackerConfig.__dataclass_fields__)
     for name, values in wrong.items():
         for value in values:
