@@ -532,8 +532,11 @@ class Tracker:
             x, shelf, width = x + w, max(shelf, h), max(width, x + w)
         height = y + shelf
         if height > p.max_height:
-            raise ValueError(f"the {len(plans)} targets' regions need a {width} x {height} "
-                             f"frame: the core takes up to {p.max_width} x {p.max_height}")
+            n = self.config.hypotheses
+            raise ValueError(f"the {len(plans) // n} targets' {len(plans)} regions ({n} "
+                             f"hypotheses each) need a {width} x {height} frame: the core "
+                             f"takes up to {p.max_width} x {p.max_height} (fewer hypotheses "
+                             f"or targets fit)")
         mosaic = np.zeros((height, width), np.uint8)
         for plan in plans:
             (r, c), (h, w) = plan.at, plan.tile.shape

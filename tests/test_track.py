@@ -342,6 +342,12 @@ def test_regions_that_do_not_fit_one_frame_are_refused():
     tracker = Tracker([[10, 10, 16, 16]] * 3, params=params, config=TrackerConfig(hypotheses=1))
     with pytest.raises(ValueError, match=r"max_width|up to 64 x 64"):
         tracker.start(np.zeros((120, 160), np.uint8))
+    # twenty targets of the default hypotheses do not fit the paper's core frame
+    boxes = [[10 + 30 * (n % 5), 10 + 30 * (n // 5), 16, 16] for n in range(20)]
+    tracker = Tracker(boxes, params=CoreParams(num_classes=256))
+    with pytest.raises(ValueError, match=rf"the 20 targets' {20 * tracker.config.hypotheses} "
+                                         r"regions .* up to 640 x 512 \(fewer hypotheses"):
+        tracker.start(np.zeros((240, 320), np.uint8))
 
 
 def test_track_command_writes_boxes_and_frames(tmp_path, one_target, capsys):
