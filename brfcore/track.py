@@ -42,7 +42,7 @@ measurements behind each and the remedies tried and dropped):
                   sees the pattern of the fields' counts, not their overall
                   level (which motion blur lowers)
     regularization  0.01 on standardized FVs
-    hypotheses    3: each target is tracked as three hypotheses started one
+    hypotheses    5: each target is tracked as five hypotheses started one
                   pixel apart (regions of the same core call), its box their
                   median centre; one that strays a quarter of the target's
                   side from it is moved back (the tracker is chaotic: a
@@ -50,7 +50,8 @@ measurements behind each and the remedies tried and dropped):
                   median is of the hypotheses found on the frame, a lost one
                   (its box left behind) has no vote
     train_stagger 2: the hypotheses train on different frames (hypothesis k
-                  2k frames before the first, modulo train_every)
+                  2k frames before the first, modulo train_every: with five,
+                  one of them trains on every frame)
 The 10 iterations of each training start from the current hyperplane. The
 tracker is a feedback loop (it labels its own samples): one run per sequence
 is a sample, so choices are measured over shifted starts
@@ -181,7 +182,7 @@ class TrackerConfig:
     update_rate: float = 1.0
     centre: str = "mean"
     mode_sigma: float = 2.0
-    hypotheses: int = 3
+    hypotheses: int = 5
     resync: float = 0.25
     train_stagger: int = 2
 
