@@ -45,10 +45,13 @@ what decides the last bits: the BLAS kernel and the libraries' versions;
 
 import sys
 import time
+from dataclasses import asdict
 from functools import partial
 from pathlib import Path
 
 import numpy as np
+
+from .track import TrackerConfig, box_centres
 
 __all__ = ["TRACKERS", "PEERS", "START_SHIFTS", "find_sequences", "load_sequence", "score",
            "run_benchmark", "opencv_tracker", "environment"]
@@ -94,10 +97,6 @@ def load_sequence(folder, max_frames=None):
     return {"name": name, "frames": frames, "gt": gt[:count], "published": published}
 
 
-def _centres(boxes):
-    return boxes[:, :2] + boxes[:, 2:] / 2
-
-
 def score(boxes, gt):
     """{"cle", "precision20", "coverage", "success50"} of boxes (F, 4) against gt (F, 4)."""
     boxes, gt = np.asarray(boxes, float)[:len(gt)], np.asarray(gt, float)
@@ -105,7 +104,7 @@ def score(boxes, gt):
         raise ValueError(f"{len(boxes)} boxes for {len(gt)} ground-truth rows")
     annotated = ~(gt == 0).all(axis=1)
     b, g = boxes[annotated], gt[annotated]
-    err = np.hypot(*(_centres(b) - _centres(g)).T)
+    err = np.hypot(*(box_centres(b) - box_centres(g)).T)
     lo, hi = np.maximum(b[:, :2], g[:, :2]), np.minimum(b[:, :2] + b[:, 2:], g[:, :2] + g[:, 2:])
     inter = np.clip(hi - lo, 0, None).prod(axis=1)
     areas = b[:, 2:].prod(axis=1) + g[:, 2:].prod(axis=1)
@@ -142,12 +141,12 @@ def _run_opencv(name, frames, box):
     return np.array(out), seconds
 
 
-def _run_brfcore(frames, box, backend):
+def _run_brfcore(frames, box, backend, config):
     from threadpoolctl import threadpool_limits
     from .track import Tracker
     with threadpool_limits(1):
         start = time.perf_counter()
-        tracker = Tracker([box], backend=backend)
+        tracker = Tracker([box], backend=backend, config=config)
         out = [tracker.start(frames[0])[0]]
         out += [tracker.update(f)[0] for f in frames[1:]]
         seconds = time.perf_counter() - start
@@ -198,6 +197,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
             not 1 <= starts <= len(START_SHIFTS):
         raise ValueError(f"starts = {starts!r} is out of range: allowed 1..{len(START_SHIFTS)}")
     shifts = START_SHIFTS[:starts]
+    config = TrackerConfig()                     # brfcore's parameters, run and recorded
     unknown = [t for t in trackers if t not in TRACKERS]
     if unknown:
         raise ValueError(f"unknown trackers {unknown}: allowed {', '.join(TRACKERS)}")
@@ -232,7 +232,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                 runs = [score(p, gt) for p in seq["published"]]
                 results[t] = _mean(runs) | {"fps": None, "runs": len(runs)}
                 continue
-            run = partial(_run_brfcore, backend=backend) if t == "brfcore" else \
+            run = partial(_run_brfcore, backend=backend, config=config) if t == "brfcore" else \
                 partial(_run_opencv, t)
             results[t] = _run_starts(run, frames, gt, shifts)
             spread = results[t].get("precision20_starts")
@@ -249,8 +249,6 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
     doc["starts"] = [list(v) for v in shifts]
     doc["environment"] = environment()
     if "brfcore" in trackers:
-        from dataclasses import asdict
-        from .track import TrackerConfig
-        doc["brfcore_config"] = asdict(TrackerConfig())
+        doc["brfcore_config"] = asdict(config)
     doc["runtime_s"] = round(time.perf_counter() - begin, 1)
     return doc

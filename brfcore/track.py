@@ -103,7 +103,7 @@ from .params import CoreParams
 
 __all__ = ["TrackerConfig", "Tracker", "TargetState", "track_sequence", "cluster_detections",
            "density_mode", "fit_svm", "hyperplane_projection", "resample_region",
-           "default_track_params", "BACKGROUND_SHIFTS", "HYPOTHESIS_SHIFTS"]
+           "default_track_params", "box_centres", "BACKGROUND_SHIFTS", "HYPOTHESIS_SHIFTS"]
 
 # the hypotheses' starts: the given box shifted by (dx, dy) frame pixels
 HYPOTHESIS_SHIFTS = ((0, 0), (1, 1), (-1, -1), (1, -1), (-1, 1))
@@ -640,7 +640,7 @@ class Tracker:
         boxes = np.array([t.box for t in self.targets]).reshape(-1, n, 4)
         found = ~np.array([t.lost for t in self.targets]).reshape(-1, n)
         found[~found.any(axis=1)] = True
-        centres = _box_centres(boxes)
+        centres = box_centres(boxes)
         median = np.array([np.median(c[f], axis=0) for c, f in zip(centres, found)])
         return boxes, median
 
@@ -654,7 +654,7 @@ class Tracker:
         for t, (hyp, centre) in enumerate(zip(boxes, median)):
             for k, box in enumerate(hyp):
                 reach = self.config.resync * box[2:].min()
-                if np.hypot(*(_box_centres(box) - centre)) > reach:
+                if np.hypot(*(box_centres(box) - centre)) > reach:
                     self.targets[t * n + k].box[:2] = centre - box[2:] / 2
 
     def _detect(self, j, target, plan, frame, rows):
@@ -748,7 +748,7 @@ class Tracker:
     @property
     def boxes(self):
         """(T, 4): each target's box, at its hypotheses' median centre."""
-        if self.config.hypotheses == 1:
+        if self.config.hypotheses == 1:      # the box itself, not centre - size / 2
             return np.array([t.box for t in self.targets])
         boxes, median = self._hypotheses()
         size = boxes[:, 0, 2:]
@@ -764,7 +764,7 @@ class Tracker:
         """Train on the first frame; the boxes as given."""
         shape = np.shape(frame)[:2]
         for box in self.boxes:
-            c, r = _box_centres(box)
+            c, r = box_centres(box)
             if not (0 <= r < shape[0] and 0 <= c < shape[1]):
                 raise ValueError(f"box {box.tolist()} has its centre outside the "
                                  f"{shape[1]} x {shape[0]} frame")
@@ -779,7 +779,7 @@ class Tracker:
         return self._step(frame, first=False)
 
 
-def _box_centres(boxes):
+def box_centres(boxes):
     """The centres (x, y) of boxes (..., 4) given as x, y, w, h."""
     boxes = np.asarray(boxes)
     return boxes[..., :2] + boxes[..., 2:] / 2

@@ -139,7 +139,7 @@ def test_hypotheses_train_on_staggered_frames(one_target, stagger):
     """Hypothesis k trains on the frames where (frame + k * train_stagger) is a
     multiple of train_every (when found): 0, 5, 10 / 3, 8, 13 / 1, 6, 11 for 2."""
     clip, truth = one_target
-    config = TrackerConfig(hypotheses=3, train_stagger=stagger, min_projection=0.01)
+    config = TrackerConfig(hypotheses=3, train_stagger=stagger)
     tracker = Tracker(truth[0], config=config)
     tracker.start(clip[0])
     trained = {k: [] for k in range(3)}
