@@ -27,26 +27,36 @@ included (every tracker gets it right):
 
 "mean" is the plain mean of each score over the sequences.
 
-Starts (`starts`, default 1: the one-pass evaluation of the MILTrack and OTB
-papers). With starts = N every tracker also runs from the ground-truth box of
-the first frame shifted by the first N of START_SHIFTS (whole pixels, at most
-one in x and y: a smaller error than any annotator's); a sequence's scores are
-then the means over the N runs, and "precision20_starts" lists each run's
-precision. Why: the classification tracker is a feedback loop, and a change
-far below anything visible can change a whole sequence. Measured here: the
-same code and frames with OpenBLAS's SkylakeX kernels (this AVX-512 machine)
-or its Haswell kernels (OPENBLAS_CORETYPE=Haswell, what an AVX2 machine
-gets) differ in the last bits of the SVM's products, and brfcore's sylv went
-from 0.86 to 0.41. One run per sequence is a sample, not a measurement; the
-starts measure the spread, for every tracker alike. "environment" records
-what decides the last bits: the BLAS kernel and the libraries' versions;
-"brfcore_config" the tracker's parameters (TrackerConfig) it ran with.
+Starts (`starts`, default 9: every box within a pixel of the first frame's
+ground truth). Every tracker runs from the ground-truth box of the first
+frame shifted by each of the first N of START_SHIFTS (whole pixels, at most
+one in x and y: a smaller error than any annotator's; (0, 0) first); a
+sequence's scores are the means over the N runs, and "precision20_starts"
+lists each run's precision. starts = 1 is the one-pass evaluation of the
+MILTrack and OTB papers. Why more: the classification tracker is a feedback
+loop, and a change far below anything visible can change a whole sequence.
+Measured here: the same code and frames with OpenBLAS's SkylakeX kernels (this
+AVX-512 machine) or its Haswell kernels (OPENBLAS_CORETYPE=Haswell, what an
+AVX2 machine gets) differ in the last bits of the SVM's products, and
+brfcore's sylv went from 0.86 to 0.41. One run per sequence is a sample, not
+a measurement; the starts measure the spread, for every tracker alike.
+"environment" records what decides the last bits: the BLAS kernel and the
+libraries' versions; "brfcore_config" the tracker's parameters
+(TrackerConfig) it ran with.
+
+Jobs (`jobs`, default one per CPU): the runs (a tracker, a sequence, a start)
+are shared out to that many processes. Each run is on one thread (BLAS and
+OpenCV limited to one), so the scores do not depend on the jobs and the fps
+of every tracker are measured alike; "jobs" records the number.
 """
 
+import multiprocessing
+import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict
-from functools import partial
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -80,10 +90,8 @@ def _boxes(path):
     return np.loadtxt(path, delimiter=",", ndmin=2).astype(np.float64)
 
 
-def load_sequence(folder, max_frames=None):
-    """{"name", "frames" [uint8], "gt" (F, 4), "published" [(F, 4)]} of one folder."""
-    from .model.images import to_grey
-    from skimage.io import imread
+def load_annotations(folder, max_frames=None):
+    """{"name", "first", "gt" (F, 4), "published" [(F, 4)]} of one folder, no images."""
     folder = Path(folder)
     name = folder.name
     first, last = (int(v) for v in (folder / f"{name}_frames.txt").read_text().split(","))
@@ -91,10 +99,20 @@ def load_sequence(folder, max_frames=None):
     if len(gt) != last - first + 1:
         raise ValueError(f"{name}: {len(gt)} ground-truth rows for frames {first}..{last}")
     count = len(gt) if max_frames is None else min(len(gt), max_frames)
-    frames = [to_grey(imread(folder / "imgs" / f"img{k:05d}.png"))
-              for k in range(first, first + count)]
     published = [_boxes(p)[:count] for p in sorted(folder.glob(f"{name}_MIL_TR*.txt"))]
-    return {"name": name, "frames": frames, "gt": gt[:count], "published": published}
+    return {"name": name, "first": first, "gt": gt[:count], "published": published}
+
+
+def load_sequence(folder, max_frames=None):
+    """load_annotations(folder) and "frames" [uint8], the grey images."""
+    from .model.images import to_grey
+    from skimage.io import imread
+    seq = load_annotations(folder, max_frames)
+    images = Path(folder) / "imgs"
+    first = seq["first"]
+    seq["frames"] = [to_grey(imread(images / f"img{k:05d}.png"))
+                     for k in range(first, first + len(seq["gt"]))]
+    return seq
 
 
 def score(boxes, gt):
@@ -125,8 +143,18 @@ def opencv_tracker(name):
 
 
 def _run_opencv(name, frames, box):
-    """Boxes (F, 4) and seconds; a failed update keeps the last box."""
-    tracker = opencv_tracker(name)
+    """Boxes (F, 4) and seconds; a failed update keeps the last box. One thread,
+    as brfcore's run."""
+    import cv2
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        return _opencv_boxes(opencv_tracker(name), frames, box)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _opencv_boxes(tracker, frames, box):
     colour = [np.repeat(f[:, :, None], 3, axis=2) for f in frames]
     box = tuple(int(round(v)) for v in box)
     out, seconds = [np.array(box, float)], 0.0
@@ -174,28 +202,75 @@ def environment():
     return {"blas": blas, "versions": versions}
 
 
-def _run_starts(run, frames, gt, shifts):
-    """One tracker from each shifted start: {scores averaged, "precision20_starts"}."""
-    rows, seconds = [], 0.0
-    for dx, dy in shifts:
-        box = gt[0] + [dx, dy, 0, 0]
-        boxes, spent = run(frames, box)
-        rows.append(score(boxes, gt))
-        seconds += spent
-    row = _mean(rows) | {"fps": round(len(frames) * len(shifts) / seconds, 2)}
-    if len(shifts) > 1:
+@lru_cache(maxsize=1)
+def _cached_sequence(folder, max_frames):
+    return load_sequence(folder, max_frames)
+
+
+def _run_start(tracker, folder, max_frames, shift, backend, config):
+    """One run of one tracker from one start: (scores, seconds in the tracker).
+
+    Top-level, so that a worker process can run it; the sequence is read once
+    per process and kept while the next runs need the same one."""
+    seq = _cached_sequence(folder, max_frames)
+    frames, gt = seq["frames"], seq["gt"]
+    box = gt[0] + [shift[0], shift[1], 0, 0]
+    if tracker == "brfcore":
+        boxes, seconds = _run_brfcore(frames, box, backend, config)
+    else:
+        boxes, seconds = _run_opencv(tracker, frames, box)
+    return score(boxes, gt), seconds
+
+
+def _runs(tasks, jobs, log):
+    """[(scores, seconds)] of each task, run here (jobs = 1) or by `jobs` processes."""
+    results = [None] * len(tasks)
+
+    def report(n, result):
+        tracker, folder, _, shift = tasks[n][:4]
+        results[n] = result
+        done = sum(r is not None for r in results)
+        print(f"bench tracking: [{done}/{len(tasks)}] {Path(folder).name} {tracker} from "
+              f"{tuple(shift)}: precision20 {result[0]['precision20']}, cle {result[0]['cle']}",
+              file=log, flush=True)
+    if jobs == 1:
+        for n, task in enumerate(tasks):
+            report(n, _run_start(*task))
+    else:
+        spawn = multiprocessing.get_context("spawn")     # no BLAS or OpenCV threads forked
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
+            pending = {pool.submit(_run_start, *task): n for n, task in enumerate(tasks)}
+            for future in as_completed(pending):
+                report(pending[future], future.result())
+    _cached_sequence.cache_clear()
+    return results
+
+
+def _combine(runs, frames):
+    """A tracker's row of one sequence from its runs [(scores, seconds)], one a start."""
+    rows = [r for r, _ in runs]
+    row = _mean(rows) | {"fps": round(frames * len(runs) / sum(s for _, s in runs), 2)}
+    if len(runs) > 1:
         row["precision20_starts"] = [r["precision20"] for r in rows]
     row["frames_scored"] = rows[0]["frames_scored"]
     return row
 
 
+def default_jobs():
+    """The processes `run_benchmark` uses by default: one per CPU this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
 def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
-                  backend="model", starts=1, log=sys.stderr):
+                  backend="model", starts=len(START_SHIFTS), jobs=None, log=sys.stderr):
     """The benchmark's JSON document (see the module docstring)."""
     begin = time.perf_counter()
     if isinstance(starts, bool) or not isinstance(starts, int) or \
             not 1 <= starts <= len(START_SHIFTS):
         raise ValueError(f"starts = {starts!r} is out of range: allowed 1..{len(START_SHIFTS)}")
+    jobs = default_jobs() if jobs is None else jobs
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs = {jobs!r} is out of range: allowed 1 or more processes")
     shifts = START_SHIFTS[:starts]
     config = TrackerConfig()                     # brfcore's parameters, run and recorded
     unknown = [t for t in trackers if t not in TRACKERS]
@@ -218,27 +293,27 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                 if t in PEERS:
                     doc["missing"][t] = MISSING_OPENCV
             print(f"bench tracking: {MISSING_OPENCV}", file=log)
+    running = [t for t in trackers if t != "miltrack_published" and t not in doc["missing"]]
+    tasks = [(t, str(folder), max_frames, shift, backend, config)
+             for folder in folders for t in running for shift in shifts]
+    runs = _runs(tasks, jobs, log)
     for folder in folders:
-        seq = load_sequence(folder, max_frames)
-        frames, gt, name = seq["frames"], seq["gt"], seq["name"]
-        results = {}
+        seq = load_annotations(folder, max_frames)
+        name, results = seq["name"], {}
         for t in trackers:
-            if t in doc["missing"]:
-                continue
             if t == "miltrack_published":
                 if not seq["published"]:
                     doc["missing"].setdefault(t, f"no {name}_MIL_TR*.txt")
                     continue
-                runs = [score(p, gt) for p in seq["published"]]
-                results[t] = _mean(runs) | {"fps": None, "runs": len(runs)}
-                continue
-            run = partial(_run_brfcore, backend=backend, config=config) if t == "brfcore" else \
-                partial(_run_opencv, t)
-            results[t] = _run_starts(run, frames, gt, shifts)
-            spread = results[t].get("precision20_starts")
-            print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}"
-                  f"{f' (starts {spread})' if spread else ''}, cle {results[t]['cle']}, "
-                  f"{results[t]['fps']} fps", file=log, flush=True)
+                scored = [score(p, seq["gt"]) for p in seq["published"]]
+                results[t] = _mean(scored) | {"fps": None, "runs": len(scored)}
+            elif t in running:
+                mine = [run for task, run in zip(tasks, runs) if task[:2] == (t, str(folder))]
+                results[t] = _combine(mine, len(seq["gt"]))
+                spread = results[t].get("precision20_starts")
+                print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}"
+                      f"{f' (starts {spread})' if spread else ''}, cle {results[t]['cle']}, "
+                      f"{results[t]['fps']} fps", file=log, flush=True)
         doc["sequences"][name] = results
     for t in trackers:
         rows = [r[t] for r in doc["sequences"].values() if t in r]
@@ -247,6 +322,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
     doc["max_frames"] = max_frames
     doc["backend"] = backend
     doc["starts"] = [list(v) for v in shifts]
+    doc["jobs"] = jobs
     doc["environment"] = environment()
     if "brfcore" in trackers:
         doc["brfcore_config"] = asdict(config)

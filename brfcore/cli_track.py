@@ -284,10 +284,15 @@ def add_bench_arguments(p):
     p.add_argument("--max-frames", type=int, default=None,
                    help="tracking: the first N frames of each sequence")
     from .bench_track import START_SHIFTS
-    p.add_argument("--starts", type=int, default=1,
+    p.add_argument("--starts", type=int, default=len(START_SHIFTS),
                    help=f"tracking: run every tracker from N starts, the first box shifted by "
-                        f"up to a pixel (1..{len(START_SHIFTS)}; default 1): scores are the "
+                        f"up to a pixel (1..{len(START_SHIFTS)}; default {len(START_SHIFTS)}, "
+                        f"every such shift; 1: the one-pass evaluation): scores are the "
                         f"means, the spread is listed")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="tracking: N processes, each running one tracker from one start at "
+                        "a time on one thread (default: one per CPU); the scores do not "
+                        "depend on it")
 
 
 def bench_from_args(args):
@@ -296,4 +301,4 @@ def bench_from_args(args):
         raise ValueError("bench tracking needs --data DIR (sequences in the MILTrack layout)")
     return run_benchmark(args.data, trackers=tuple(args.trackers or TRACKERS),
                          sequences=args.sequences, max_frames=args.max_frames,
-                         backend=args.backend, starts=args.starts)
+                         backend=args.backend, starts=args.starts, jobs=args.jobs)

@@ -1,6 +1,7 @@
 """`brfcore bench tracking` on a tiny sequence in the MILTrack layout written
 in tmp_path: the JSON holds every tracker's scores per sequence and their mean."""
 
+import io
 import json
 
 import numpy as np
@@ -88,3 +89,26 @@ def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
     for bad in (0, len(START_SHIFTS) + 1, True):
         with pytest.raises(ValueError, match="starts"):
             run_benchmark(tmp_path, trackers=("brfcore",), starts=bad)
+
+
+def test_bench_tracking_jobs_do_not_change_the_scores(tmp_path):
+    """The runs shared out to two processes score exactly as when run one by one,
+    and the document records the jobs; a wrong number of jobs is refused."""
+    from brfcore.bench_track import run_benchmark
+    clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
+    _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
+    _write_sequence(tmp_path, "other", clip[::-1], truth[::-1, 0])
+
+    def scores(jobs):
+        doc = run_benchmark(tmp_path, trackers=("brfcore", "mosse"), starts=3, jobs=jobs,
+                            log=io.StringIO())
+        assert doc["jobs"] == jobs
+        return {name: {t: {k: v for k, v in row.items() if k != "fps"}
+                       for t, row in results.items()}
+                for name, results in doc["sequences"].items()}
+    one = scores(1)
+    assert set(one) == {"tiny", "other"} and one["tiny"] != one["other"]
+    assert scores(2) == one
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="jobs"):
+            run_benchmark(tmp_path, trackers=("brfcore",), jobs=bad)
