@@ -44,7 +44,7 @@ bench: $(READY)
 ifneq ($(DATA),)
 	$(RUN)/brfcore bench classify --data $(DATA) --out build/bench/classify --json > build/bench/classify.json
 	$(RUN)/brfcore bench detect --data $(DATA)/tracking --plot build/bench/detect_pr.png --json > build/bench/detect.json
-	$(RUN)/brfcore bench tracking --data $(DATA)/tracking --starts 4 --json > build/bench/tracking.json
+	$(RUN)/brfcore bench tracking --data $(DATA)/tracking --json > build/bench/tracking.json
 endif
 	cat build/bench/*.json
 

@@ -44,27 +44,30 @@ a measurement; the starts measure the spread, for every tracker alike.
 libraries' versions; "brfcore_config" the tracker's parameters
 (TrackerConfig) it ran with.
 
-Jobs (`jobs`, default one per CPU): the runs (a tracker, a sequence, a start)
-are shared out to that many processes. Each run is on one thread (BLAS and
-OpenCV limited to one), so the scores do not depend on the jobs and the fps
-of every tracker are measured alike; "jobs" records the number.
+Jobs (`jobs`, default one per CPU, logical ones included): the runs (a
+tracker, a sequence, a start) are shared out to that many processes, the
+longest first. Each run is on one thread (BLAS and OpenCV limited to one), so
+the scores do not depend on the jobs. The fps do, a little: a run shares the
+memory and the clock with the others running beside it (`jobs` = 1 for fps
+alone); "jobs" records the number used.
 """
 
 import multiprocessing
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from .track import TrackerConfig, box_centres
 
-__all__ = ["TRACKERS", "PEERS", "START_SHIFTS", "find_sequences", "load_sequence", "score",
-           "run_benchmark", "opencv_tracker", "environment"]
+__all__ = ["TRACKERS", "PEERS", "START_SHIFTS", "find_sequences", "load_annotations",
+           "load_sequence", "score", "run_benchmark", "Run", "do_runs", "default_jobs", "opencv_tracker",
+           "environment"]
 
 PEERS = ("mil", "kcf", "csrt", "mosse")
 TRACKERS = ("brfcore",) + PEERS + ("miltrack_published",)
@@ -202,55 +205,67 @@ def environment():
     return {"blas": blas, "versions": versions}
 
 
+class Run(NamedTuple):
+    """One run of the benchmark: a tracker on a sequence from one start."""
+    tracker: str
+    folder: str
+    max_frames: int | None
+    shift: tuple
+    backend: str
+    config: TrackerConfig
+
+
 @lru_cache(maxsize=1)
 def _cached_sequence(folder, max_frames):
     return load_sequence(folder, max_frames)
 
 
-def _run_start(tracker, folder, max_frames, shift, backend, config):
-    """One run of one tracker from one start: (scores, seconds in the tracker).
-
-    Top-level, so that a worker process can run it; the sequence is read once
-    per process and kept while the next runs need the same one."""
-    seq = _cached_sequence(folder, max_frames)
+def _do_run(run):
+    """(scores, seconds in the tracker) of a Run. Top-level, so that a worker
+    process can do it; the sequence is read once and kept for the next run."""
+    seq = _cached_sequence(run.folder, run.max_frames)
     frames, gt = seq["frames"], seq["gt"]
-    box = gt[0] + [shift[0], shift[1], 0, 0]
-    if tracker == "brfcore":
-        boxes, seconds = _run_brfcore(frames, box, backend, config)
+    box = gt[0] + [run.shift[0], run.shift[1], 0, 0]
+    if run.tracker == "brfcore":
+        boxes, seconds = _run_brfcore(frames, box, run.backend, run.config)
     else:
-        boxes, seconds = _run_opencv(tracker, frames, box)
+        boxes, seconds = _run_opencv(run.tracker, frames, box)
     return score(boxes, gt), seconds
 
 
-def _runs(tasks, jobs, log):
-    """[(scores, seconds)] of each task, run here (jobs = 1) or by `jobs` processes."""
-    results = [None] * len(tasks)
+def _indexed(item):
+    n, run = item
+    return n, _do_run(run)
 
-    def report(n, result):
-        tracker, folder, _, shift = tasks[n][:4]
-        results[n] = result
-        done = sum(r is not None for r in results)
-        print(f"bench tracking: [{done}/{len(tasks)}] {Path(folder).name} {tracker} from "
-              f"{tuple(shift)}: precision20 {result[0]['precision20']}, cle {result[0]['cle']}",
-              file=log, flush=True)
+
+def do_runs(runs, jobs, log=sys.stderr):
+    """[(scores, seconds)] of each Run, done here (jobs = 1) or by `jobs`
+    processes; a failed run, or Ctrl-C, stops them all."""
+    results = [None] * len(runs)
     if jobs == 1:
-        for n, task in enumerate(tasks):
-            report(n, _run_start(*task))
+        done = map(_indexed, enumerate(runs))
     else:
-        spawn = multiprocessing.get_context("spawn")     # no BLAS or OpenCV threads forked
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
-            pending = {pool.submit(_run_start, *task): n for n, task in enumerate(tasks)}
-            for future in as_completed(pending):
-                report(pending[future], future.result())
-    _cached_sequence.cache_clear()
+        pool = multiprocessing.get_context("spawn").Pool(jobs)   # no BLAS threads forked
+        done = pool.imap_unordered(_indexed, enumerate(runs))
+    try:
+        for count, (n, result) in enumerate(done, 1):
+            results[n] = result
+            run = runs[n]
+            print(f"bench tracking: [{count}/{len(runs)}] {Path(run.folder).name} {run.tracker} "
+                  f"from {tuple(run.shift)}: precision20 {result[0]['precision20']}, "
+                  f"cle {result[0]['cle']}", file=log, flush=True)
+    finally:
+        if jobs > 1:
+            pool.terminate()
+        _cached_sequence.cache_clear()
     return results
 
 
-def _combine(runs, frames):
+def _combine(results, n_frames):
     """A tracker's row of one sequence from its runs [(scores, seconds)], one a start."""
-    rows = [r for r, _ in runs]
-    row = _mean(rows) | {"fps": round(frames * len(runs) / sum(s for _, s in runs), 2)}
-    if len(runs) > 1:
+    rows = [r for r, _ in results]
+    row = _mean(rows) | {"fps": round(n_frames * len(results) / sum(s for _, s in results), 2)}
+    if len(results) > 1:
         row["precision20_starts"] = [r["precision20"] for r in rows]
     row["frames_scored"] = rows[0]["frames_scored"]
     return row
@@ -283,6 +298,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
         if missing:
             raise ValueError(f"no sequence {missing} in {data}: found {sorted(names)}")
         folders = [f for f in folders if f.name in sequences]
+    annotations = [load_annotations(f, max_frames) for f in folders]   # bad folders fail here
     doc = {"sequences": {}, "mean": {}, "missing": {}}
     if any(t in PEERS for t in trackers):
         try:
@@ -294,27 +310,31 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                     doc["missing"][t] = MISSING_OPENCV
             print(f"bench tracking: {MISSING_OPENCV}", file=log)
     running = [t for t in trackers if t != "miltrack_published" and t not in doc["missing"]]
-    tasks = [(t, str(folder), max_frames, shift, backend, config)
-             for folder in folders for t in running for shift in shifts]
-    runs = _runs(tasks, jobs, log)
-    for folder in folders:
-        seq = load_annotations(folder, max_frames)
-        name, results = seq["name"], {}
+    runs = [Run(t, str(f), max_frames, shift, backend, config)
+            for f in folders for t in running for shift in shifts]
+    # the longest first (brfcore's, then the long sequences), so none is left running alone
+    length = {str(f): len(a["gt"]) for f, a in zip(folders, annotations)}
+    runs.sort(key=lambda r: (r.tracker != "brfcore", -length[r.folder]))
+    jobs = max(1, min(jobs, len(runs)))
+    results = dict(zip(runs, do_runs(runs, jobs, log)))
+    for folder, seq in zip(folders, annotations):
+        name, rows = seq["name"], {}
         for t in trackers:
             if t == "miltrack_published":
                 if not seq["published"]:
                     doc["missing"].setdefault(t, f"no {name}_MIL_TR*.txt")
                     continue
                 scored = [score(p, seq["gt"]) for p in seq["published"]]
-                results[t] = _mean(scored) | {"fps": None, "runs": len(scored)}
+                rows[t] = _mean(scored) | {"fps": None, "runs": len(scored)}
             elif t in running:
-                mine = [run for task, run in zip(tasks, runs) if task[:2] == (t, str(folder))]
-                results[t] = _combine(mine, len(seq["gt"]))
-                spread = results[t].get("precision20_starts")
-                print(f"bench tracking: {name} {t}: precision20 {results[t]['precision20']}"
-                      f"{f' (starts {spread})' if spread else ''}, cle {results[t]['cle']}, "
-                      f"{results[t]['fps']} fps", file=log, flush=True)
-        doc["sequences"][name] = results
+                mine = [results[Run(t, str(folder), max_frames, shift, backend, config)]
+                        for shift in shifts]
+                rows[t] = _combine(mine, len(seq["gt"]))
+                spread = rows[t].get("precision20_starts")
+                print(f"bench tracking: {name} {t}: precision20 {rows[t]['precision20']}"
+                      f"{f' (starts {spread})' if spread else ''}, cle {rows[t]['cle']}, "
+                      f"{rows[t]['fps']} fps", file=log, flush=True)
+        doc["sequences"][name] = rows
     for t in trackers:
         rows = [r[t] for r in doc["sequences"].values() if t in r]
         if rows:

@@ -7,7 +7,6 @@ build/resources (yosys sees only files under its working directory).
 
 import hashlib
 import json
-import os
 import re
 import subprocess
 import sys
@@ -93,7 +92,6 @@ def synthesize(component, name, workdir="build/resources"):
 
 def extraction_blocks(params, dictionary, fold):
     """(name, component) of each feature extraction block, then the whole."""
-    from amaranth.hdl import unsigned
     from .hdl.binarize import PatchBinarizer
     from .hdl.distance import HammingDistance
     from .hdl.extractor import FeatureExtractor

@@ -44,9 +44,10 @@ def test_bench_tracking_json(tmp_path, capsys):
     from brfcore.cli import main
     clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
     _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
-    assert main(["bench", "tracking", "--data", str(tmp_path), "--json"]) == 0
+    assert main(["bench", "tracking", "--data", str(tmp_path), "--json", "--starts", "1",
+                 "--jobs", "1"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc["sequences"]) == {"tiny"}
+    assert set(doc["sequences"]) == {"tiny"} and doc["jobs"] == 1
     cv2_missing = bool(doc["missing"])
     ran = set(doc["sequences"]["tiny"])
     assert ran == (set(TRACKERS) - set(PEERS) if cv2_missing else set(TRACKERS))
@@ -72,9 +73,9 @@ def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
     clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
     _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
     assert main(["bench", "tracking", "--data", str(tmp_path), "--json", "--starts", "3",
-                 "--trackers", "brfcore", "miltrack_published"]) == 0
+                 "--jobs", "2", "--trackers", "brfcore", "miltrack_published"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["starts"] == [list(s) for s in START_SHIFTS[:3]]
+    assert doc["starts"] == [list(s) for s in START_SHIFTS[:3]] and doc["jobs"] == 2
     ours = doc["sequences"]["tiny"]["brfcore"]
     assert len(ours["precision20_starts"]) == 3
     assert ours["precision20"] == pytest.approx(np.mean(ours["precision20_starts"]), abs=1e-4)
@@ -89,26 +90,30 @@ def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
     for bad in (0, len(START_SHIFTS) + 1, True):
         with pytest.raises(ValueError, match="starts"):
             run_benchmark(tmp_path, trackers=("brfcore",), starts=bad)
+    assert main(["bench", "tracking", "--data", str(tmp_path), "--json",       # the default:
+                 "--trackers", "miltrack_published"]) == 0                      # every start
+    assert json.loads(capsys.readouterr().out)["starts"] == [list(s) for s in START_SHIFTS]
 
 
 def test_bench_tracking_jobs_do_not_change_the_scores(tmp_path):
-    """The runs shared out to two processes score exactly as when run one by one,
-    and the document records the jobs; a wrong number of jobs is refused."""
-    from brfcore.bench_track import run_benchmark
+    """Each run done by one of two processes scores exactly as when done here,
+    run by run; a wrong number of jobs is refused."""
+    from brfcore.bench_track import START_SHIFTS, Run, do_runs, run_benchmark
+    from brfcore.track import TrackerConfig
     clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
     _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
     _write_sequence(tmp_path, "other", clip[::-1], truth[::-1, 0])
-
-    def scores(jobs):
-        doc = run_benchmark(tmp_path, trackers=("brfcore", "mosse"), starts=3, jobs=jobs,
-                            log=io.StringIO())
-        assert doc["jobs"] == jobs
-        return {name: {t: {k: v for k, v in row.items() if k != "fps"}
-                       for t, row in results.items()}
-                for name, results in doc["sequences"].items()}
-    one = scores(1)
-    assert set(one) == {"tiny", "other"} and one["tiny"] != one["other"]
-    assert scores(2) == one
+    runs = [Run(t, str(tmp_path / name), None, shift, "model", TrackerConfig())
+            for name in ("tiny", "other") for t in ("brfcore", "mosse")
+            for shift in START_SHIFTS[:3]]
+    try:
+        import cv2
+        cv2.legacy.TrackerMOSSE_create
+    except (ImportError, AttributeError):
+        runs = [r for r in runs if r.tracker == "brfcore"]
+    here = [scores for scores, _ in do_runs(runs, 1, io.StringIO())]
+    assert len({s["cle"] for s in here}) > len(here) // 2     # the runs are told apart
+    assert [scores for scores, _ in do_runs(runs, 2, io.StringIO())] == here
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="jobs"):
             run_benchmark(tmp_path, trackers=("brfcore",), jobs=bad)

@@ -43,7 +43,6 @@ def test_likelihoods_beyond_float_precision_stay_exact():
 
 
 def test_label_ties_take_the_lowest_index():
-    p = CoreParams(num_fields=1, num_classes=3)
     model = QuantizedClassifier(np.zeros((3, 4), int), np.array([5, 7, 7]), np.arange(3))
     assert model.labels(np.zeros((1, 4), int)).tolist() == [1]
 

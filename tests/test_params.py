@@ -52,7 +52,6 @@ def test_frame_smaller_than_patch():
                                      "sparsity_frac_bits": 8},
                                 {"patch_size": 2, "num_fields": 1, "sparsity": -3.5}])
 def test_derived_widths_hold_their_extremes(kw):
-    from math import isqrt
     p = CoreParams(**kw)
     k, t = p.num_fields, p.patch_bits
     # all distances 0 or T, half and half: the largest variance

@@ -6,7 +6,7 @@ from amaranth.hdl import unsigned
 
 from brfcore import CoreParams
 from brfcore.hdl.region_classifier import RegionClassifier
-from brfcore.model import QuantizedClassifier, extract_pfv, train_classifier
+from brfcore.model import extract_pfv, train_classifier
 from brfcore.model.pool import pool_features
 from brfcore.sim.cases import region_case, run_case
 
