@@ -47,9 +47,11 @@ libraries' versions; "brfcore_config" the tracker's parameters
 Jobs (`jobs`, default one per CPU, logical ones included): the runs (a
 tracker, a sequence, a start) are shared out to that many processes, the
 longest first. Each run is on one thread (BLAS and OpenCV limited to one), so
-the scores do not depend on the jobs. The fps do, a little: a run shares the
-memory and the clock with the others running beside it (`jobs` = 1 for fps
-alone); "jobs" records the number used.
+the scores do not depend on the jobs, except MIL's: OpenCV's MIL draws random
+samples from a state that carries over from run to run within a process
+(cv2.setRNGSeed does not reset it). The fps depend on the jobs a little: a
+run shares the memory and the clock with the others running beside it
+(`jobs` = 1 for fps alone); "jobs" records the number used.
 """
 
 import multiprocessing

@@ -292,7 +292,7 @@ def add_bench_arguments(p):
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="tracking: N processes, each running one tracker from one start at "
                         "a time on one thread (default: one per CPU); the scores do not "
-                        "depend on it")
+                        "depend on it (but for MIL's random samples)")
 
 
 def bench_from_args(args):
