@@ -45,21 +45,22 @@ libraries' versions; "brfcore_config" the tracker's parameters
 (TrackerConfig) it ran with.
 
 Jobs (`jobs`, default one per CPU, logical ones included): the runs (a
-tracker, a sequence, a start) are shared out to that many processes, the
-longest first. Each run is on one thread (BLAS and OpenCV limited to one), so
-the scores do not depend on the jobs, except MIL's: OpenCV's MIL draws random
-samples from a state that carries over from run to run within a process
-(cv2.setRNGSeed does not reset it). The fps depend on the jobs a little: a
-run shares the memory and the clock with the others running beside it
-(`jobs` = 1 for fps alone); "jobs" records the number used.
+tracker, a sequence, a start) are done by that many processes at a time, the
+longest first, each run in a new process on one thread (BLAS and OpenCV
+limited to one). So the scores do not depend on the jobs or the order, not
+even MIL's: OpenCV's MIL draws random samples from a state that carries over
+from run to run within a process (cv2.setRNGSeed does not reset it; on
+Python 3.10 the processes are reused and MIL's scores vary). The fps depend
+on the jobs a little: a run shares the memory and the clock with the others
+running beside it (`jobs` = 1 for fps alone); "jobs" records the number used.
 """
 
 import multiprocessing
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict
-from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
 
@@ -217,15 +218,9 @@ class Run(NamedTuple):
     config: TrackerConfig
 
 
-@lru_cache(maxsize=1)
-def _cached_sequence(folder, max_frames):
-    return load_sequence(folder, max_frames)
-
-
 def _do_run(run):
-    """(scores, seconds in the tracker) of a Run. Top-level, so that a worker
-    process can do it; the sequence is read once and kept for the next run."""
-    seq = _cached_sequence(run.folder, run.max_frames)
+    """(scores, seconds in the tracker) of a Run. Top-level: a worker does it."""
+    seq = load_sequence(run.folder, run.max_frames)
     frames, gt = seq["frames"], seq["gt"]
     box = gt[0] + [run.shift[0], run.shift[1], 0, 0]
     if run.tracker == "brfcore":
@@ -235,31 +230,26 @@ def _do_run(run):
     return score(boxes, gt), seconds
 
 
-def _indexed(item):
-    n, run = item
-    return n, _do_run(run)
-
-
 def do_runs(runs, jobs, log=sys.stderr):
-    """[(scores, seconds)] of each Run, done here (jobs = 1) or by `jobs`
-    processes; a failed run, or Ctrl-C, stops them all."""
+    """[(scores, seconds)] of each Run, `jobs` at a time, each in a new process:
+    OpenCV's MIL keeps a random state from one run to the next in a process
+    (Python 3.10 reuses the processes: MIL's runs then depend on the order).
+    A failed run stops the queue; the runs under way finish, none starts."""
     results = [None] * len(runs)
-    if jobs == 1:
-        done = map(_indexed, enumerate(runs))
-    else:
-        pool = multiprocessing.get_context("spawn").Pool(jobs)   # no BLAS threads forked
-        done = pool.imap_unordered(_indexed, enumerate(runs))
+    fresh = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
+    spawn = multiprocessing.get_context("spawn")         # no BLAS threads forked
+    pool = ProcessPoolExecutor(jobs, mp_context=spawn, **fresh)
     try:
-        for count, (n, result) in enumerate(done, 1):
-            results[n] = result
-            run = runs[n]
+        pending = {pool.submit(_do_run, run): n for n, run in enumerate(runs)}
+        for count, future in enumerate(as_completed(pending), 1):
+            n = pending[future]
+            results[n] = future.result()
+            scores, run = results[n][0], runs[n]
             print(f"bench tracking: [{count}/{len(runs)}] {Path(run.folder).name} {run.tracker} "
-                  f"from {tuple(run.shift)}: precision20 {result[0]['precision20']}, "
-                  f"cle {result[0]['cle']}", file=log, flush=True)
+                  f"from {tuple(run.shift)}: precision20 {scores['precision20']}, "
+                  f"cle {scores['cle']}", file=log, flush=True)
     finally:
-        if jobs > 1:
-            pool.terminate()
-        _cached_sequence.cache_clear()
+        pool.shutdown(cancel_futures=True)
     return results
 
 
@@ -314,7 +304,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
     running = [t for t in trackers if t != "miltrack_published" and t not in doc["missing"]]
     runs = [Run(t, str(f), max_frames, shift, backend, config)
             for f in folders for t in running for shift in shifts]
-    # the longest first (brfcore's, then the long sequences), so none is left running alone
+    # the longest first (brfcore's, the long sequences first), so none is left running alone
     length = {str(f): len(a["gt"]) for f, a in zip(folders, annotations)}
     runs.sort(key=lambda r: (r.tracker != "brfcore", -length[r.folder]))
     jobs = max(1, min(jobs, len(runs)))

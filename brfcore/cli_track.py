@@ -290,9 +290,9 @@ def add_bench_arguments(p):
                         f"every such shift; 1: the one-pass evaluation): scores are the "
                         f"means, the spread is listed")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="tracking: N processes, each running one tracker from one start at "
-                        "a time on one thread (default: one per CPU); the scores do not "
-                        "depend on it (but for MIL's random samples)")
+                   help="tracking: N runs at a time (a tracker from one start), each in a "
+                        "process of its own on one thread (default: one per CPU); the "
+                        "scores do not depend on it")
 
 
 def bench_from_args(args):

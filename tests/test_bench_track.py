@@ -3,6 +3,7 @@ in tmp_path: the JSON holds every tracker's scores per sequence and their mean."
 
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,24 +97,32 @@ def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
 
 
 def test_bench_tracking_jobs_do_not_change_the_scores(tmp_path):
-    """Each run done by one of two processes scores exactly as when done here,
-    run by run; a wrong number of jobs is refused."""
+    """Each run done with two processes at a time scores exactly as with one,
+    run by run, and the benchmark's rows are the means of their own runs; a
+    failed run stops the queue; a wrong number of jobs is refused."""
     from brfcore.bench_track import START_SHIFTS, Run, do_runs, run_benchmark
     from brfcore.track import TrackerConfig
     clip, truth = synthetic_clip(5, (120, 160), [("astronaut", (40, 36), (40, 60))], seed=1)
     _write_sequence(tmp_path, "tiny", clip, truth[:, 0])
     _write_sequence(tmp_path, "other", clip[::-1], truth[::-1, 0])
-    runs = [Run(t, str(tmp_path / name), None, shift, "model", TrackerConfig())
-            for name in ("tiny", "other") for t in ("brfcore", "mosse")
-            for shift in START_SHIFTS[:3]]
     try:
         import cv2
         cv2.legacy.TrackerMOSSE_create
+        trackers = ("brfcore", "mosse")
     except (ImportError, AttributeError):
-        runs = [r for r in runs if r.tracker == "brfcore"]
-    here = [scores for scores, _ in do_runs(runs, 1, io.StringIO())]
-    assert len({s["cle"] for s in here}) > len(here) // 2     # the runs are told apart
-    assert [scores for scores, _ in do_runs(runs, 2, io.StringIO())] == here
+        trackers = ("brfcore",)
+    runs = [Run(t, str(tmp_path / name), None, shift, "model", TrackerConfig())
+            for name in ("tiny", "other") for t in trackers for shift in START_SHIFTS[:2]]
+    one = [scores for scores, _ in do_runs(runs, 1, io.StringIO())]
+    assert len({s["cle"] for s in one}) > len(one) // 2     # the runs are told apart
+    assert [scores for scores, _ in do_runs(runs, 2, io.StringIO())] == one
+    doc = run_benchmark(tmp_path, trackers=trackers, starts=2, jobs=2, log=io.StringIO())
+    for run, scores in zip(runs[::2], one[::2]):
+        row = doc["sequences"][Path(run.folder).name][run.tracker]
+        both = [scores["cle"], one[runs.index(run._replace(shift=START_SHIFTS[1]))]["cle"]]
+        assert row["cle"] == pytest.approx(np.mean(both), abs=1e-4)
+    with pytest.raises(OSError):
+        do_runs([runs[0]._replace(folder=str(tmp_path / "none"))] + runs, 2, io.StringIO())
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="jobs"):
             run_benchmark(tmp_path, trackers=("brfcore",), jobs=bad)
