@@ -69,8 +69,8 @@ import numpy as np
 from .track import TrackerConfig, box_centres
 
 __all__ = ["TRACKERS", "PEERS", "START_SHIFTS", "find_sequences", "load_annotations",
-           "load_sequence", "score", "run_benchmark", "Run", "do_runs", "default_jobs", "opencv_tracker",
-           "environment"]
+           "load_sequence", "score", "run_benchmark", "Run", "do_runs", "default_jobs",
+           "opencv_tracker", "environment"]
 
 PEERS = ("mil", "kcf", "csrt", "mosse")
 TRACKERS = ("brfcore",) + PEERS + ("miltrack_published",)
@@ -302,8 +302,10 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                     doc["missing"][t] = MISSING_OPENCV
             print(f"bench tracking: {MISSING_OPENCV}", file=log)
     running = [t for t in trackers if t != "miltrack_published" and t not in doc["missing"]]
-    runs = [Run(t, str(f), max_frames, shift, backend, config)
-            for f in folders for t in running for shift in shifts]
+
+    def run_of(tracker, folder, shift):
+        return Run(tracker, str(folder), max_frames, shift, backend, config)
+    runs = [run_of(t, f, shift) for f in folders for t in running for shift in shifts]
     # the longest first (brfcore's, the long sequences first), so none is left running alone
     length = {str(f): len(a["gt"]) for f, a in zip(folders, annotations)}
     runs.sort(key=lambda r: (r.tracker != "brfcore", -length[r.folder]))
@@ -319,8 +321,7 @@ def run_benchmark(data, *, trackers=TRACKERS, sequences=None, max_frames=None,
                 scored = [score(p, seq["gt"]) for p in seq["published"]]
                 rows[t] = _mean(scored) | {"fps": None, "runs": len(scored)}
             elif t in running:
-                mine = [results[Run(t, str(folder), max_frames, shift, backend, config)]
-                        for shift in shifts]
+                mine = [results[run_of(t, folder, shift)] for shift in shifts]
                 rows[t] = _combine(mine, len(seq["gt"]))
                 spread = rows[t].get("precision20_starts")
                 print(f"bench tracking: {name} {t}: precision20 {rows[t]['precision20']}"

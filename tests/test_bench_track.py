@@ -91,8 +91,9 @@ def test_bench_tracking_from_shifted_starts(tmp_path, capsys):
     for bad in (0, len(START_SHIFTS) + 1, True):
         with pytest.raises(ValueError, match="starts"):
             run_benchmark(tmp_path, trackers=("brfcore",), starts=bad)
-    assert main(["bench", "tracking", "--data", str(tmp_path), "--json",       # the default:
-                 "--trackers", "miltrack_published"]) == 0                      # every start
+    # the default: every start
+    assert main(["bench", "tracking", "--data", str(tmp_path), "--json",
+                 "--trackers", "miltrack_published"]) == 0
     assert json.loads(capsys.readouterr().out)["starts"] == [list(s) for s in START_SHIFTS]
 
 
@@ -117,10 +118,10 @@ def test_bench_tracking_jobs_do_not_change_the_scores(tmp_path):
     assert len({s["cle"] for s in one}) > len(one) // 2     # the runs are told apart
     assert [scores for scores, _ in do_runs(runs, 2, io.StringIO())] == one
     doc = run_benchmark(tmp_path, trackers=trackers, starts=2, jobs=2, log=io.StringIO())
-    for run, scores in zip(runs[::2], one[::2]):
-        row = doc["sequences"][Path(run.folder).name][run.tracker]
-        both = [scores["cle"], one[runs.index(run._replace(shift=START_SHIFTS[1]))]["cle"]]
-        assert row["cle"] == pytest.approx(np.mean(both), abs=1e-4)
+    for tracker, folder in {(r.tracker, r.folder) for r in runs}:
+        own = [s["cle"] for r, s in zip(runs, one) if (r.tracker, r.folder) == (tracker, folder)]
+        row = doc["sequences"][Path(folder).name][tracker]
+        assert row["cle"] == pytest.approx(np.mean(own), abs=1e-4)
     with pytest.raises(OSError):
         do_runs([runs[0]._replace(folder=str(tmp_path / "none"))] + runs, 2, io.StringIO())
     for bad in (0, -1, 1.5, True):

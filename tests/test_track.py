@@ -80,7 +80,7 @@ def test_twenty_targets_share_one_core_call_per_frame():
     calls = []
     params = CoreParams(num_fields=32, num_classes=20)          # K = 32: a shorter test
     tracker = Tracker(truth[0], params=params, dictionary=learned_dictionary(params),
-                      config=TrackerConfig(hypotheses=1))      # the default's 5 a target would not fit
+                      config=TrackerConfig(hypotheses=1))      # the default's five do not fit
     process = tracker.core.process
 
     def counting(frames, requests, want_fv=None):
