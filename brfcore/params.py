@@ -44,6 +44,10 @@ _RANGES = {
 }
 
 _SPARSITY_LIMIT = 4  # |m| < 4: beyond it every threshold is saturated anyway
+_PAPER_MACS = 20     # the paper's multipliers (Fig. 5: J = 10, G = 400)
+_POOLINGS = {"summer": "hdl.summation.QuadrantSummer"}   # pooling: the block that sums
+# parameters whose None is a default derived from the others (CoreParams.replace)
+_DERIVED = ("fv_bits", "band_lines", "fold", "macs")
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,18 @@ class CoreParams:
         Pixels of a quadrant row the summation counts per cycle (the PFV RAM
         in as many banks, one copy of the data): a power of two, 1..64. The
         paper reads 2; 16 covers a 32-pixel quadrant row in two cycles.
+    fold : int or None
+        XOR + popcount units of the distance stage (HammingDistance), 1..K:
+        the K distances of a patch take C = ceil(K / fold) cycles
+        (`cycles_per_pixel`). None gives K, a pixel per clock; the paper
+        shares 20 units over K = 100 (C = 5).
+    macs : int or None
+        Multiply-accumulate units of the classifier, 1..G (G = 4K): a row of
+        the class matrix takes N = ceil(G / macs) cycles (`mac_groups`). None
+        gives the paper's 20, at most G.
+    pooling : str
+        How a request's feature vector is summed: "summer", the quadrant
+        summer over the stored PFVs (the only one for now).
     """
 
     patch_size: int = 4
@@ -108,6 +124,9 @@ class CoreParams:
     mem_burst: int = 32
     mem_pending: int = 8
     sum_lanes: int = 16
+    fold: int = field(default=None)
+    macs: int = field(default=None)
+    pooling: str = "summer"
 
     def __post_init__(self):
         for name, (lo, hi) in _RANGES.items():
@@ -151,15 +170,33 @@ class CoreParams:
         elif not tallest <= self.band_lines <= self.max_height:
             raise ValueError(f"band_lines = {self.band_lines} is out of range: allowed "
                              f"{tallest}..{self.max_height} (the tallest request .. max_height)")
+        self._derive("fold", self.num_fields, 1, self.num_fields, "num_fields")
+        g = self.feature_len
+        self._derive("macs", min(_PAPER_MACS, g), 1, g, "feature_len")
+        if not isinstance(self.pooling, str):
+            raise TypeError(f"pooling must be a string, not {self.pooling!r}")
+        if self.pooling not in _POOLINGS:
+            raise ValueError(f"pooling = {self.pooling!r} is not supported: allowed " + ", ".join(
+                f"{name!r} ({block})" for name, block in _POOLINGS.items()))
         if self.coef_bits + self.fv_bits > 48:
             raise ValueError(f"coef_bits + fv_bits = {self.coef_bits + self.fv_bits} is out "
                              f"of range: allowed up to 48 (one product per multiplier)")
 
+    def _derive(self, name, default, lo, hi, bound):
+        """Set `name` to `default` if it is None, else check it is an integer in lo..hi."""
+        value = getattr(self, name)
+        if value is None:
+            object.__setattr__(self, name, default)
+        elif isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError(f"{name} must be an integer or None, not {value!r}")
+        elif not lo <= value <= hi:
+            raise ValueError(f"{name} = {value} is out of range: allowed {lo}..{hi} ({bound})")
+
     def replace(self, **changes):
         """A copy with some parameters changed, validated again; a derived
-        default (band_lines, fv_bits left at None) is derived again."""
-        defaults = replace(self, band_lines=None, fv_bits=None)
-        for name in ("band_lines", "fv_bits"):
+        default (fv_bits, band_lines, fold, macs left at None) is derived again."""
+        defaults = replace(self, **{name: None for name in _DERIVED})
+        for name in _DERIVED:
             if name not in changes and getattr(self, name) == getattr(defaults, name):
                 changes[name] = None
         return replace(self, **changes)
@@ -196,6 +233,11 @@ class CoreParams:
     def patch_sum_bits(self):
         """Bits of a patch sum, and of T * pixel (both at most T * pixel_max)."""
         return _bits(self.patch_bits * self.pixel_max)
+
+    @property
+    def cycles_per_pixel(self):
+        """C = ceil(K / fold): cycles of the distance stage per patch, so per pixel."""
+        return -(-self.num_fields // self.fold)
 
     @property
     def dist_bits(self):
@@ -293,6 +335,12 @@ class CoreParams:
     @property
     def bias_range(self):
         return -(1 << (self.bias_bits - 1)), (1 << (self.bias_bits - 1)) - 1
+
+    @property
+    def mac_groups(self):
+        """N = ceil(G / macs): the groups of `macs` elements a class-matrix row
+        is read in, one a cycle (a coefficient word each)."""
+        return -(-self.feature_len // self.macs)
 
     @property
     def likelihood_bits(self):

@@ -21,13 +21,11 @@ from dataclasses import dataclass
 
 from . import __version__
 from .params import CoreParams
+from .spec import MAGIC, MAP_REVISION, TAG_BITS
 
 __all__ = ["Access", "Field", "Register", "Dim", "Window", "RegisterMap", "check_layout",
            "render_markdown", "render_c_header", "MAGIC", "MAP_REVISION", "TAG_BITS"]
 
-MAGIC = 0x42524643          # "BRFC"
-MAP_REVISION = 1            # bumped whenever an offset or a field moves
-TAG_BITS = 16               # the tag a CPU gives a request and gets back with its result
 REGISTER_SPAN = 0x100       # the registers live below this; the windows above
 WORD = 4
 

@@ -1,4 +1,4 @@
-# Timing constraints of brfcore_core, the whole core (brfcore.fpga_flow.sdc_text).
+# Timing constraints of brfcore_core, the whole core (brfcore.flows.quartus.sdc_text).
 #
 # Two clocks with no phase relation; set PIXEL_CLOCK_MHZ or CORE_CLOCK_MHZ
 # before this file is read to change them.

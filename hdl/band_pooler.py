@@ -126,7 +126,6 @@ class BandPooler(wiring.Component):
 
     def _dispatch(self, m, check, summer, band, frame_of):
         """The address calculator: move the band, hand requests to the summer."""
-        p = self.params
         req = check.o.payload
         top, bottom = req.quadrants[0].ra, req.quadrants[2].rb       # rows top..bottom-1
         state, available = frame_of(self.groups)

@@ -36,7 +36,6 @@ class BankedRam(wiring.Component):
 
     def __init__(self, depth, width, lanes, init=None):
         if depth < 1 or width < 1 or not 1 <= lanes <= 64 or lanes & (lanes - 1):
-            self._MustUse__silence = True             # refused, so never to be elaborated
             raise ValueError(f"BankedRam depth {depth}, width {width}, lanes {lanes}: allowed "
                              f"depth >= 1, width >= 1, lanes a power of two 1..64")
         self.depth, self.width, self.lanes = depth, width, lanes

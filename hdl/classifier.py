@@ -28,22 +28,23 @@ into few blocks): a coefficient load reads its word and writes it back with
 the one lane changed, one load every two cycles. Loads are ordered with the FVs: a
 load waits while the arbiter reads, a FV waits for the loads before it.
 
-Legal: every CoreParams, 1 <= macs <= G. Products are exact (coef_bits +
-fv_bits bits), the sums wrap in likelihood_bits, which holds every CL_j, so
-the result is exact.
+`macs` and N are params.macs and params.mac_groups. The RAMs' contents
+after configuration are `class_matrix_init(params, model)`, the one layout of
+the coefficient words (the FPGA flow's memory images are made from it).
+
+Legal: every CoreParams. Products are exact (coef_bits + fv_bits bits), the
+sums wrap in likelihood_bits, which holds every CL_j, so the result is exact.
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Shape, Signal, signed, unsigned
 from amaranth.lib import data, enum, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..model.classify import QuantizedClassifier
 from .arith import tree_sum
 
 __all__ = ["Classifier", "ClassLoadKind", "class_in_layout", "class_out_layout",
-           "class_load_layout", "fv_layout"]
+           "class_load_layout", "coef_word_layout", "class_matrix_init", "fv_layout"]
 
-DEFAULT_MACS = 20       # the paper's multiplier count
 PIPELINE = 4            # cycles of a FV beyond its R * N reads
 
 
@@ -88,24 +89,35 @@ def class_load_layout(params):
     })
 
 
-def _check(component, params, macs, model):
-    """(macs, rows) after checking; bad arguments raise (and the half-made
-    component is not reported as unused)."""
-    try:
-        g = params.feature_len
-        if macs is None:
-            macs = min(DEFAULT_MACS, g)
-        if isinstance(macs, bool) or not isinstance(macs, int) or not 1 <= macs <= g:
-            raise ValueError(f"macs = {macs!r} is out of range: allowed 1..{g} (feature_len)")
-        if model is None:
-            return macs, params.num_classes
-        if not isinstance(model, QuantizedClassifier):
-            raise TypeError(f"model must be a QuantizedClassifier or None, not {model!r}")
-        model.check(params)
-    except Exception:
-        component._MustUse__silence = True
-        raise
-    return macs, len(model.bias)
+def coef_word_layout(params):
+    """A word of the coefficient RAM: `macs` signed coef_bits lanes, lane u
+    (the low bits first) for element n*macs + u of the row's group n."""
+    return data.ArrayLayout(signed(params.coef_bits), params.macs)
+
+
+def class_matrix_init(params, model=None):
+    """(coefficient words, biases): the contents of the class-matrix RAMs
+    with `model` loaded (a QuantizedClassifier, or None: zeros).
+
+    Word j*N + n (N = params.mac_groups) is [C[j, n*macs + u] for u <
+    macs], zero past G; bias j is b_j; the rows past the model's are zero.
+    A model that does not fit `params` raises.
+    """
+    macs, n = params.macs, params.mac_groups
+    coefs = [[0] * macs for _ in range(params.num_classes * n)]
+    bias = [0] * params.num_classes
+    if model is None:
+        return coefs, bias
+    # duck-typed: the HDL does not import the golden model (brfcore.model's
+    # QuantizedClassifier is the one such object)
+    if not all(hasattr(model, name) for name in ("coefs", "bias", "check")):
+        raise TypeError(f"model must be a QuantizedClassifier or None, not {model!r}")
+    model.check(params)
+    for j, (row, b) in enumerate(zip(model.coefs, model.bias)):
+        bias[j] = int(b)
+        for g, c in enumerate(row):
+            coefs[j * n + g // macs][g % macs] = int(c)
+    return coefs, bias
 
 
 class Classifier(wiring.Component):
@@ -115,8 +127,7 @@ class Classifier(wiring.Component):
     Parameters
     ----------
     params : CoreParams
-    macs : int or None
-        Multiply-accumulate units, 1..G; None: 20 (the paper's), at most G.
+        Its `macs` is the number of multiply-accumulate units.
     tag : shape
         What travels with each FV to its result.
     model : QuantizedClassifier or None
@@ -144,17 +155,15 @@ class Classifier(wiring.Component):
 
     Attributes
     ----------
-    macs, groups (N = ceil(G / macs)), rows (R after reset),
-    cycles_per_fv = latency = R * N + 4 (from a FV's transfer to its
-    result's first valid cycle; with the output ready, the next FV is taken
-    then), cycles_for(rows), expected_cycles(n).
+    rows (R after reset), cycles_per_fv = latency = R * N + 4 (from a FV's
+    transfer to its result's first valid cycle; with the output ready, the
+    next FV is taken then), cycles_for(rows), expected_cycles(n).
     """
 
-    def __init__(self, params, *, macs=None, tag=unsigned(0), model=None, config_domain="sync"):
-        self.params, self._config = params, config_domain
-        self.macs, self.rows = _check(self, params, macs, model)
-        self.groups = -(-params.feature_len // self.macs)
-        self._model, self._tag = model, tag
+    def __init__(self, params, *, tag=unsigned(0), model=None, config_domain="sync"):
+        self._contents = class_matrix_init(params, model)      # checks the model first
+        self.params, self._config, self._tag = params, config_domain, tag
+        self.rows = params.num_classes if model is None else len(model.bias)
         super().__init__({
             "i": In(stream.Signature(class_in_layout(params, tag))),
             "o": Out(stream.Signature(class_out_layout(params, tag))),
@@ -163,7 +172,7 @@ class Classifier(wiring.Component):
 
     def cycles_for(self, rows):
         """Cycles per FV with R = rows in use."""
-        return rows * self.groups + PIPELINE
+        return rows * self.params.mac_groups + PIPELINE
 
     @property
     def cycles_per_fv(self):
@@ -180,28 +189,15 @@ class Classifier(wiring.Component):
         cycles_per_fv."""
         return fvs * self.cycles_for(self.rows if rows is None else rows) + 1
 
-    def _init(self):
-        """(coefficient words, biases) of the memories after reset."""
-        p, macs, n = self.params, self.macs, self.groups
-        coefs = [[0] * macs for _ in range(p.num_classes * n)]
-        bias = [0] * p.num_classes
-        if self._model is not None:
-            for j, (row, b) in enumerate(zip(self._model.coefs, self._model.bias)):
-                bias[j] = int(b)
-                for g, c in enumerate(row):
-                    coefs[j * n + g // macs][g % macs] = int(c)
-        return coefs, bias
-
     def elaborate(self, platform):
         m = Module()
-        p, macs, n_groups = self.params, self.macs, self.groups
+        p, macs, n_groups = self.params, self.params.macs, self.params.mac_groups
         rows_max, lk_bits = p.num_classes, p.likelihood_bits
-        coef_word = data.ArrayLayout(signed(p.coef_bits), macs)
-        init_coefs, init_bias = self._init()
+        init_coefs, init_bias = self._contents
         # whole-word writes (no lane enables): the RAM stays macs * coef_bits wide
         # and packs into few blocks; a coefficient load is a read-modify-write
         m.submodules.coefs = coefs = memory.Memory(
-            shape=coef_word, depth=rows_max * n_groups, init=init_coefs)
+            shape=coef_word_layout(p), depth=rows_max * n_groups, init=init_coefs)
         m.submodules.biases = biases = memory.Memory(
             shape=signed(p.bias_bits), depth=rows_max, init=init_bias)
         coef_wr, bias_wr = coefs.write_port(), biases.write_port()

@@ -31,7 +31,9 @@ from amaranth.lib.wiring import In, Out
 
 from ..registers import RegisterMap
 from .avalon import AvalonResetGuard, avalon_master_signature
+from .classifier import class_matrix_init
 from .csr import TAG, ControlStatus, avalon_mm_signature
+from .distance import dictionary_init
 from .extractor import FeatureExtractor
 from .region_classifier import RegionClassifier, region_request_layout, region_result_layout
 from .video_input import VideoInput, avalon_st_video_signature
@@ -58,15 +60,21 @@ class Core(wiring.Component):
     requests : In(stream.Signature(core_request_layout(params)))
     results : Out(stream.Signature(core_result_layout(params)))
     mem : Out(avalon_master_signature(params))
+
+    The build-time choices are in `params` (params.fold distance units,
+    params.macs multipliers, ...); `dictionary` and `model` are the
+    dictionary and class matrix held after configuration.
     """
 
-    def __init__(self, params, *, dictionary=None, model=None, fold=None, macs=None,
-                 video_fifo_depth=17, video_clock="pixel"):
+    def __init__(self, params, *, dictionary=None, model=None, video_fifo_depth=17,
+                 video_clock="pixel"):
         if video_clock not in ("pixel", "sync"):
             raise ValueError(f"video_clock = {video_clock!r} is not supported: allowed "
                              f"'pixel' (its own clock, pixel_clk) or 'sync' (the core clock)")
+        dictionary_init(params, dictionary)         # a mismatch raises here, not in elaborate
+        class_matrix_init(params, model)
         self.params, self._video_clock = params, video_clock
-        self._dictionary, self._model, self._fold, self._macs = dictionary, model, fold, macs
+        self._dictionary, self._model = dictionary, model
         self._video_fifo_depth = video_fifo_depth
         super().__init__({
             "video": In(avalon_st_video_signature(params)),
@@ -87,10 +95,9 @@ class Core(wiring.Component):
         m.domains.config = ClockDomain("config", local=True)
         m.d.comb += [ClockSignal("config").eq(ClockSignal()),
                      ResetSignal("config").eq(ResetSignal())]
-        extract = FeatureExtractor(p, dictionary=self._dictionary, fold=self._fold,
+        extract = FeatureExtractor(p, dictionary=self._dictionary, config_domain="config")
+        regions = RegionClassifier(p, tag=_SOURCE, model=self._model, store="band",
                                    config_domain="config")
-        regions = RegionClassifier(p, tag=_SOURCE, macs=self._macs, model=self._model,
-                                   store="band", config_domain="config")
         datapath = ResetInserter({"sync": csr.control.soft_reset})
         m.submodules.extract = datapath(extract)
         m.submodules.regions = datapath(regions)

@@ -1,11 +1,11 @@
 """Hamming distances to K binary receptive fields: DV_k = popcount(PB ^ D_k).
 
 The dictionary is a register file of K T-bit fields written through `load`
-at run time. Folding: `fold` XOR + popcount units (1..K) compute the K
-distances of a patch in C = ceil(K / fold) cycles, so a patch is taken every
-C cycles (the paper shares 20 units over K = 100: C = 5). Latency 1 cycle
-unfolded (fold = K), C + 1 folded.
-Legal: T = W*W for 2 <= W <= 8, 1 <= K <= 1024, 1 <= fold <= K.
+at run time. Folding: params.fold XOR + popcount units (1..K) compute the K
+distances of a patch in C = ceil(K / fold) cycles (params.cycles_per_pixel),
+so a patch is taken every C cycles (the paper shares 20 units over K = 100:
+C = 5). Latency 1 cycle unfolded (fold = K), C + 1 folded.
+Legal: every CoreParams (T = W*W for 2 <= W <= 8, 1 <= K <= 1024, 1 <= fold <= K).
 """
 
 from amaranth.hdl import Array, Cat, Const, Module, Signal, unsigned
@@ -15,8 +15,8 @@ from amaranth.lib.wiring import In, Out
 from .arith import popcount
 from .binarize import PatchBinarizer, code_layout, patch_in_layout
 
-__all__ = ["HammingDistance", "PatchDistance", "distance_layout", "dv_layout",
-           "field_load_layout"]
+__all__ = ["HammingDistance", "PatchDistance", "dictionary_init", "distance_layout",
+           "dv_layout", "field_load_layout"]
 
 
 def distance_layout(params):
@@ -39,21 +39,13 @@ def field_load_layout(params):
     })
 
 
-def _check(component, params, dictionary, fold):
-    """The reset value of the K fields; bad arguments raise (and the half-made
-    component is not reported as unused)."""
-    try:
-        if isinstance(fold, bool) or not isinstance(fold, int) or \
-                not 1 <= fold <= params.num_fields:
-            raise ValueError(f"fold = {fold!r} is out of range: allowed 1..{params.num_fields} "
-                             f"(num_fields)")
-        if dictionary is None:
-            return [0] * params.num_fields
-        dictionary.check(params)
-    except Exception:
-        component._MustUse__silence = True
-        raise
-    return [int(f) for f in dictionary.fields]
+def dictionary_init(params, dictionary=None):
+    """The K fields the distance stage holds after reset: the dictionary's
+    (a model.Dictionary, checked against `params`: a mismatch raises), or
+    zeros without one."""
+    if dictionary is None:
+        return [0] * params.num_fields
+    return [int(f) for f in dictionary.check(params).fields]
 
 
 class HammingDistance(wiring.Component):
@@ -84,13 +76,12 @@ class HammingDistance(wiring.Component):
         that reset (the core's soft reset).
     """
 
-    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
-                 double_buffered=False, config_domain="sync"):
+    def __init__(self, params, *, dictionary=None, tag=unsigned(0), double_buffered=False,
+                 config_domain="sync"):
+        self._init = dictionary_init(params, dictionary)     # checks the dictionary first
         self.params, self._config = params, config_domain
-        self.fold = params.num_fields if fold is None else fold
-        self._init = _check(self, params, dictionary, self.fold)
         self.double_buffered = double_buffered
-        self.cycles_per_patch = -(-params.num_fields // self.fold)
+        self.cycles_per_patch = params.cycles_per_pixel
         self.latency = 1 if self.cycles_per_patch == 1 else self.cycles_per_patch + 1
         super().__init__({
             "i": In(stream.Signature(code_layout(params, tag))),
@@ -102,7 +93,7 @@ class HammingDistance(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        p, fold, groups = self.params, self.fold, self.cycles_per_patch
+        p, fold, groups = self.params, self.params.fold, self.cycles_per_patch
         fields = Array(Signal(p.patch_bits, init=init, name=f"field{k}")
                        for k, init in enumerate(self._init))
         written = fields
@@ -182,18 +173,14 @@ class PatchDistance(wiring.Component):
     config_domain: as HammingDistance's.
     """
 
-    def __init__(self, params, *, dictionary=None, fold=None, tag=unsigned(0),
-                 double_buffered=False, config_domain="sync"):
+    def __init__(self, params, *, dictionary=None, tag=unsigned(0), double_buffered=False,
+                 config_domain="sync"):
+        dictionary_init(params, dictionary)     # a mismatch raises before a part is made
         self.params = params
         self._tag, self.double_buffered = tag, double_buffered
-        try:
-            self._distance = HammingDistance(params, dictionary=dictionary, fold=fold, tag=tag,
-                                             double_buffered=double_buffered,
-                                             config_domain=config_domain)
-        except Exception:
-            self._MustUse__silence = True
-            raise
-        self.fold = self._distance.fold
+        self._distance = HammingDistance(params, dictionary=dictionary, tag=tag,
+                                         double_buffered=double_buffered,
+                                         config_domain=config_domain)
         self.cycles_per_patch = self._distance.cycles_per_patch
         self.latency = PatchBinarizer.latency + self._distance.latency
         super().__init__({

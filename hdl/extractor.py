@@ -3,8 +3,8 @@
 TakePatch -> PatchBinarizer -> HammingDistance -> SigmaThreshold, the tag of
 each pixel (row, col, first, last, border, error) carried alongside. Border
 pixels get PFV = 0 (docs/spec.md section 1); a malformed frame ends in an
-item with `error` (model.video). One pixel per clock with fold = K; with
-fold < K one pixel every ceil(K / fold) clocks.
+item with `error` (model.video). One pixel per clock with params.fold = K;
+with fold < K one pixel every C = ceil(K / fold) clocks (params.cycles_per_pixel).
 
 The dictionary is double-buffered. Writes (`load`) go to the shadow bank at
 any time; a write with `commit` makes the shadow bank active at the next
@@ -18,7 +18,7 @@ from amaranth.hdl import Module, Signal
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .distance import PatchDistance, field_load_layout
+from .distance import PatchDistance, dictionary_init, field_load_layout
 from .layouts import pixel_tag_layout, video_layout, video_status_signature
 from .take_patch import TakePatch
 from .threshold import SigmaThreshold, pfv_layout
@@ -44,14 +44,15 @@ class FeatureExtractor(wiring.Component):
     waits (default "sync"); see HammingDistance.
     """
 
-    def __init__(self, params, *, dictionary=None, fold=None, config_domain="sync"):
+    def __init__(self, params, *, dictionary=None, config_domain="sync"):
+        dictionary_init(params, dictionary)     # a mismatch raises before a part is made
         self.params, self._config = params, config_domain
         tag = pixel_tag_layout(params)
         self._take = TakePatch(params)
-        self._distance = PatchDistance(params, dictionary=dictionary, fold=fold, tag=tag,
+        self._distance = PatchDistance(params, dictionary=dictionary, tag=tag,
                                        double_buffered=True, config_domain=config_domain)
         self._threshold = SigmaThreshold(params, tag=tag)
-        self.cycles_per_pixel = self._distance.cycles_per_patch
+        self.cycles_per_pixel = params.cycles_per_pixel
         self.latency = self._take.latency + self._distance.latency + self._threshold.latency
         super().__init__({
             "i": In(stream.Signature(video_layout(params))),
@@ -63,9 +64,9 @@ class FeatureExtractor(wiring.Component):
     def expected_cycles(self, width, height):
         """Cycles for one well-formed frame with pixels offered every cycle and
         an always-ready output: the first D = L*X + L pixels (no item yet) one
-        per cycle, then the frame's X*H items one per C cycles (C = cycles per
-        pixel, the fold), then the pipeline latency less the C-1 cycles of the
-        last item already counted."""
+        per cycle, then the frame's X*H items one per C cycles (C =
+        params.cycles_per_pixel), then the pipeline latency less the C-1
+        cycles of the last item already counted."""
         p = self.params
         lag = p.patch_lag
         c = self.cycles_per_pixel

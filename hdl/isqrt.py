@@ -17,6 +17,11 @@ __all__ = ["IntegerSqrt", "IsqrtSweep", "isqrt_layout", "radicand_layout"]
 MAX_WIDTH = 64
 
 
+def _check_width(width):
+    if not isinstance(width, int) or isinstance(width, bool) or not 1 <= width <= MAX_WIDTH:
+        raise ValueError(f"width must be an integer in 1..{MAX_WIDTH}, not {width!r}")
+
+
 def _root_bits(width):
     return (width + 1) // 2
 
@@ -61,10 +66,7 @@ class IntegerSqrt(wiring.Component):
     """
 
     def __init__(self, *, width, tag=unsigned(0)):
-        if (not isinstance(width, int) or isinstance(width, bool)
-                or not 1 <= width <= MAX_WIDTH):
-            self._MustUse__silence = True
-            raise ValueError(f"width must be an integer in 1..{MAX_WIDTH}, not {width!r}")
+        _check_width(width)
         self.width = width
         self.latency = self.latency_for(width)
         super().__init__({
@@ -137,11 +139,8 @@ class IsqrtSweep(wiring.Component):
     """
 
     def __init__(self, *, width, dut=None):
-        try:
-            self.dut = IntegerSqrt(width=width) if dut is None else dut
-        except ValueError:
-            self._MustUse__silence = True
-            raise
+        _check_width(width)             # before its IntegerSqrt is made
+        self.dut = IntegerSqrt(width=width) if dut is None else dut
         self.width = width
         super().__init__({
             "hold": In(1),

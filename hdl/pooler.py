@@ -14,7 +14,7 @@ the paper's 640 x 512 frames, the external memory and an R-line band take
 its place.
 """
 
-from amaranth.hdl import Module, Signal, unsigned
+from amaranth.hdl import Module, unsigned
 from amaranth.lib import fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 

@@ -15,7 +15,7 @@ from amaranth.lib.wiring import In, Out
 
 from .avalon import avalon_master_signature
 from .band_pooler import BandPooler, group_tag_layout
-from .classifier import Classifier, class_load_layout, class_out_layout
+from .classifier import Classifier, class_load_layout, class_matrix_init, class_out_layout
 from .layouts import pixel_tag_layout
 from .pooler import FramePooler
 from .requests import request_layout
@@ -58,18 +58,21 @@ class RegionClassifier(wiring.Component):
     mem : Out(avalon_master_signature(params))
         With store="band": the external memory.
 
+    model: the class matrix the classifier holds after configuration
+    (Classifier); params.macs its multiply-accumulate units.
     config_domain: the domain of the classifier's row count R (Classifier).
     """
 
-    def __init__(self, params, *, tag=unsigned(0), macs=None, model=None, store="frame",
-                 init=None, size=(0, 0), config_domain="sync"):
+    def __init__(self, params, *, tag=unsigned(0), model=None, store="frame", init=None,
+                 size=(0, 0), config_domain="sync"):
         if store not in ("frame", "band"):
             raise ValueError(f"store = {store!r} is not supported: allowed 'frame', 'band'")
+        class_matrix_init(params, model)        # a bad model raises before a part is made
         self.params, self.store = params, store
         self._pooler = (BandPooler(params, tag=_inner_tag(tag)) if store == "band" else
                         FramePooler(params, tag=_inner_tag(tag), init=init, size=size))
-        self._classifier = Classifier(params, macs=macs, model=model,
-                                      tag=_result_tag(tag, store), config_domain=config_domain)
+        self._classifier = Classifier(params, model=model, tag=_result_tag(tag, store),
+                                      config_domain=config_domain)
         self.cycles_per_fv = self._classifier.cycles_per_fv
         members = {
             "pfv": In(stream.Signature(pfv_layout(params, pixel_tag_layout(params)))),

@@ -12,7 +12,7 @@ from amaranth.hdl import Module, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..model.pool import RequestError
+from ..spec import RequestError
 from .arith import first_code
 
 __all__ = ["RequestChecker", "request_layout", "checked_layout", "quadrant_layout"]

@@ -18,7 +18,7 @@ request is taken on the cycle its predecessor's result is. Legal: everything
 CoreParams allows.
 """
 
-from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
+from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 

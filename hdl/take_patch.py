@@ -21,7 +21,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
-from ..model.video import VideoError
+from ..spec import VideoError
 from .arith import first_code
 from .layouts import patch_layout, pixel_tag_layout, video_layout, video_status_signature
 

@@ -45,7 +45,7 @@ from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.fifo import AsyncFIFOBuffered, SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
-from ..model.avalon_video import CONTROL, VIDEO
+from ..spec import CONTROL, VIDEO
 from .layouts import video_layout
 
 __all__ = ["VideoInput", "avalon_st_video_signature", "frame_size_signature",
@@ -130,11 +130,7 @@ class VideoInput(wiring.Component):
     """
 
     def __init__(self, params, *, fifo_depth=17, pixel_domain="pixel"):
-        try:
-            self._check(params, fifo_depth)
-        except Exception:
-            self._MustUse__silence = True
-            raise
+        self._check(params, fifo_depth)
         self.params = params
         self.fifo_depth = fifo_depth
         self.pixel_domain = pixel_domain

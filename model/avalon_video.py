@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..spec import CONTROL, PROGRESSIVE, VIDEO
+
 __all__ = ["VIDEO", "CONTROL", "PROGRESSIVE", "Beat", "control_packet", "video_packet",
            "user_packet", "sink_events", "SinkCounters"]
 
-VIDEO, CONTROL = 0, 15
-PROGRESSIVE = 0b0010            # interlacing nibble of a progressive frame (Table 8)
 _MASK16 = 0xFFFF
 
 

@@ -10,7 +10,7 @@ from the exact one only through the floor of its square root.
 import numpy as np
 
 from .binarize import patch_codes
-from .extract import activate, distances
+from .extract import activate, distances, isqrt_array
 
 __all__ = ["float_rule", "exact_rule", "sigma_path_rule", "disagreement"]
 
@@ -32,7 +32,6 @@ def exact_rule(dv, params):
 def sigma_path_rule(dv, params, sigma_frac_bits):
     """The paper's order of operations in fixed point, for comparison: sigma
     first, floor(2^G K sigma) = isqrt(V << 2G), then times M. Not exact."""
-    from .extract import isqrt_array
     dv = np.asarray(dv, np.int64)
     k, g, f = params.num_fields, sigma_frac_bits, params.sparsity_frac_bits
     s = dv.sum(axis=-1, keepdims=True)

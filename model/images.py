@@ -2,7 +2,8 @@
 
 import numpy as np
 
-__all__ = ["TRAINING_IMAGES", "bundled_image", "training_images", "benchmark_frame", "to_grey"]
+__all__ = ["TRAINING_IMAGES", "bundled_image", "training_images", "benchmark_frame", "to_grey",
+           "load_image", "crop"]
 
 # Natural images (photographs, micrographs, textures, scans) for learning fields.
 TRAINING_IMAGES = ("camera", "astronaut", "coffee", "chelsea", "coins", "moon", "page",
@@ -48,3 +49,25 @@ def benchmark_frame(height=512, width=640):
     from skimage.color import rgb2gray
     grey = resize(rgb2gray(skimage.data.astronaut()), (height, width), anti_aliasing=True)
     return np.clip(np.round(grey * 255), 0, 255).astype(np.uint8)
+
+
+def load_image(name_or_path):
+    """A bundled image by name, or an image file, as 8-bit grey."""
+    if name_or_path in TRAINING_IMAGES:
+        return bundled_image(name_or_path)
+    from skimage.io import imread
+    return to_grey(imread(name_or_path))
+
+
+def crop(image, size):
+    """The centre `size` = (width, height) of an image; an image smaller than
+    that is first resampled (aspect kept) to cover it."""
+    w, h = size
+    if w > image.shape[1] or h > image.shape[0]:
+        from skimage.transform import resize
+        scale = max(w / image.shape[1], h / image.shape[0])
+        shape = (int(np.ceil(image.shape[0] * scale)), int(np.ceil(image.shape[1] * scale)))
+        image = np.clip(np.round(resize(image, shape, anti_aliasing=True,
+                                        preserve_range=True)), 0, 255).astype(np.uint8)
+    top, left = (image.shape[0] - h) // 2, (image.shape[1] - w) // 2
+    return image[top:top + h, left:left + w]

@@ -6,21 +6,13 @@ top-left, top-right, bottom-left, bottom-right, and FV[q*K + k] is the count of
 PFV bit k over quadrant q, saturated at 2^fv_bits - 1.
 """
 
-import enum
-
 import numpy as np
 
+from ..spec import RequestError
 from .extract import unpack_pfv
 
-__all__ = ["RequestError", "check_requests", "fits_request_fields", "IntegralVolume", "pool_features", "quadrants"]
-
-
-class RequestError(enum.IntEnum):
-    """The error code a request gets; 0 is a good request."""
-    OK = 0
-    OUT_OF_FRAME = 1        # a corner outside the frame
-    INVERTED = 2            # r1 < r0 or c1 < c0
-    TOO_LARGE = 3           # a quadrant side larger than max_quadrant
+__all__ = ["RequestError", "check_requests", "fits_request_fields", "IntegralVolume", "pool_features", "quadrants",
+           "sliding_windows"]
 
 
 def _as_rects(rects):
@@ -101,3 +93,13 @@ class IntegralVolume:
 def pool_features(volume, rects, params):
     """FVs of a list of rectangles over one PFV volume."""
     return IntegralVolume(volume, params).features(rects)
+
+
+def sliding_windows(shape, window, step):
+    """(N, 4) inclusive corners of window x window boxes every `step` pixels."""
+    h, w = shape
+    rows = np.arange(0, h - window + 1, step)
+    cols = np.arange(0, w - window + 1, step)
+    r, c = np.meshgrid(rows, cols, indexing="ij")
+    r, c = r.reshape(-1), c.reshape(-1)
+    return np.stack([r, c, r + window - 1, c + window - 1], 1).astype(np.int64).reshape(-1, 4)

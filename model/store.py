@@ -8,7 +8,7 @@ check_requests for the others (against the frame as written).
 
 import numpy as np
 
-from .pool import check_requests, pool_features
+from .pool import check_requests, pool_features, quadrants
 
 __all__ = ["group_results", "band_schedule", "request_cycles"]
 
@@ -31,15 +31,20 @@ def group_results(frames, groups, params):
 
 
 def request_cycles(rect, params, frame_shape=None):
-    """Cycles of one request in the summer (hdl.summation.summer_cycles of its
-    quadrants), checked against `frame_shape` (default the largest frame)."""
-    from ..hdl.summation import summer_cycles
-    from .pool import quadrants
+    """Cycles of one request in the summer, checked against `frame_shape`
+    (default the largest frame).
+
+    Derived from the specification (docs/spec.md section 9, the summer's
+    row), not from the HDL, so that tests comparing the two are independent:
+    2 cycles, plus per quadrant of rows x cols pixels rows * ceil(cols / L) + 1
+    (L = sum_lanes PFVs of a row a cycle), or 1 for an empty quadrant; a
+    request with an error takes 2 + 4 cycles."""
     shape = (params.max_height, params.max_width) if frame_shape is None else frame_shape
     if check_requests([rect], shape, params)[0]:
-        return summer_cycles(None, params.sum_lanes)
-    return summer_cycles([(rb - ra, cb - ca) for ra, rb, ca, cb in quadrants([rect])[0]],
-                         params.sum_lanes)
+        return 2 + 4
+    lanes = params.sum_lanes
+    return 2 + sum((rb - ra) * -(-(cb - ca) // lanes) + 1 if rb > ra and cb > ca else 1
+                   for ra, rb, ca, cb in quadrants([rect])[0])
 
 
 class _Fetcher:

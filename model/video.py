@@ -11,22 +11,13 @@ ends in a single item with `error` and `last` set; the stream is then dropped
 up to the next sof, and the next frame is served normally.
 """
 
-import enum
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["VideoError", "Item", "frame_events", "take_patch_items", "video_counters"]
+from ..spec import VideoError
 
-
-class VideoError(enum.IntEnum):
-    NONE = 0
-    EARLY_SOF = 1       # sof inside a frame: the frame is dropped, the sof starts the next
-    SHORT_LINE = 2      # eol (or eof) before the first line's width
-    LONG_LINE = 3       # no eol at the first line's width
-    TOO_LARGE = 4       # a pixel beyond max_width or max_height
-    TOO_SMALL = 5       # a frame narrower or lower than a patch
-    NO_SOF = 6          # pixels outside a frame (counted once per run)
+__all__ = ["VideoError", "Item", "frame_events", "take_patch_items"]
 
 
 @dataclass(frozen=True)
@@ -50,7 +41,7 @@ def frame_events(frame):
 
 def take_patch_items(events, params):
     """The items of a stream, and the counters: (items, frames, errors, last_error)."""
-    w, a = params.patch_size, params.patch_anchor
+    w = params.patch_size
     lag = params.patch_lag
     zero = (0,) * params.patch_bits
     items, frames, errors, last_error = [], 0, 0, VideoError.NONE
@@ -105,7 +96,3 @@ def take_patch_items(events, params):
             frames, state = frames + 1, "idle"
     return items, frames, errors, last_error
 
-
-def video_counters(events, params):
-    """(good frames, errors, last error code) of a stream."""
-    return take_patch_items(events, params)[1:]

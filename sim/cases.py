@@ -7,12 +7,25 @@ from amaranth.lib import data
 
 import numpy as np
 
+from ..hdl.band_pooler import group_tag_layout
 from ..hdl.distance import field_load_layout
+from ..hdl.layouts import pixel_tag_layout, video_layout
+from ..hdl.region_classifier import region_request_layout, region_result_layout
+from ..hdl.requests import request_layout
+from ..hdl.summation import result_layout, summer_cycles
+from ..hdl.take_patch import patch_item_layout
+from ..hdl.threshold import pfv_layout
 from ..model.binarize import binarize_patches, frame_patches
 from ..model.dictionary import Dictionary
-from ..model.extract import distances
+from ..model.extract import distances, extract_pfv, pfv_of_codes
+from ..model.pool import check_requests, pool_features
+from ..model.store import group_results
+from ..model.video import take_patch_items
+from . import SIMULATORS
 from .bits import pack_rows, unpack_rows
+from .cocotb_run import simulate_verilog
 from .engine import BenchConfig
+from .pysim import simulate_amaranth
 
 __all__ = ["Case", "Mismatch", "distance_case", "reload_writes", "take_patch_case",
            "extractor_case", "pool_case", "region_case", "band_case", "region_band_case", "pfv_items", "run_case",
@@ -63,17 +76,19 @@ def compare(case, result, *, limit=10):
 
 
 def run_case(case, component, simulator, **kwargs):
-    """Run a case on 'amaranth', 'icarus' or 'verilator'; returns the BenchResult."""
+    """Run a case on one of SIMULATORS; returns the BenchResult."""
+    if simulator not in SIMULATORS:
+        raise ValueError(f"simulator {simulator!r} is not supported: allowed "
+                         f"{', '.join(SIMULATORS)}")
     if simulator == "amaranth":
-        from .pysim import simulate_amaranth
         return simulate_amaranth(component, case.config, **kwargs)
-    from .cocotb_run import simulate_verilog
     return simulate_verilog(component, case.config, simulator, **kwargs)
 
 
 def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressure=0.0,
-                  seed=0, cycles_per_patch=1):
-    """Every patch of `frame` through the binarize + distance stage.
+                  seed=0):
+    """Every patch of `frame` through the binarize + distance stage (a patch
+    every params.cycles_per_pixel cycles at most).
 
     `writes` = [(n, index, field)]: dictionary writes offered just before the
     n-th patch (n = number of patches: after the last); the patches from n on
@@ -99,7 +114,7 @@ def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressur
     coords = [(n // w_out + a, n % w_out + a) for n in range(len(patches))]
     config = BenchConfig(inputs=inputs, outputs={"o": len(patches)}, idle=idle,
                          backpressure=backpressure, seed=seed,
-                         max_cycles=20 * (len(inputs) * cycles_per_patch + 100))
+                         max_cycles=20 * (len(inputs) * params.cycles_per_pixel + 100))
     k, bits = params.num_fields, params.dist_bits
     return Case(config, {"o": pack_rows(expected, bits)},
                 {"o": lambda word: unpack_rows([word], bits, k)[0].tolist()}, {"o": coords})
@@ -107,9 +122,6 @@ def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressur
 
 def take_patch_case(params, events, *, idle=0.0, backpressure=0.0, seed=0):
     """A pixel stream (model.video events) through TakePatch."""
-    from ..hdl.layouts import video_layout
-    from ..hdl.take_patch import patch_item_layout
-    from ..model.video import take_patch_items
     items, frames, errors, last_error = take_patch_items(events, params)
     layout, video = patch_item_layout(params), video_layout(params)
     inputs = [("i", video.const({"pixel": px, "sof": int(a), "eol": int(b), "eof": int(c)})
@@ -142,7 +154,7 @@ def reload_writes(n, dictionary):
 
 
 def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
-                   backpressure=0.0, seed=0, cycles_per_pixel=1):
+                   backpressure=0.0, seed=0):
     """A pixel stream through FeatureExtractor: the PFV of every item.
 
     `frames_or_events`: a list of frames (2-D arrays) and/or event lists
@@ -153,10 +165,6 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
     cycle on, independently of the video (which must still be inside that
     frame when the commit arrives): the frames after it see the new fields.
     """
-    from ..hdl.layouts import pixel_tag_layout, video_layout
-    from ..hdl.threshold import pfv_layout
-    from ..model.extract import pfv_of_codes
-    from ..model.video import frame_events, take_patch_items
     layout = pfv_layout(params, pixel_tag_layout(params))
     video = video_layout(params)
     load_layout = field_load_layout(params)
@@ -191,10 +199,10 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
                 "row": it.row, "col": it.col, "first": int(it.first), "last": int(it.last),
                 "border": int(it.border), "error": int(it.error)}}).as_value().value)
             coords.append((it.row, it.col))
+    limit = 30 * params.cycles_per_pixel * (len(inputs) + 2 * len(expected) + 200)
     config = BenchConfig(inputs=inputs, outputs={"o": len(expected)}, idle=idle,
                          backpressure=backpressure, seed=seed,
-                         lanes=any(nb is not None for *_, nb in loads),
-                         max_cycles=30 * cycles_per_pixel * (len(inputs) + 2 * len(expected) + 200))
+                         lanes=any(nb is not None for *_, nb in loads), max_cycles=limit)
     return Case(config, {"o": expected}, {"o": lambda w: _describe_pfv(layout, w)},
                 {"o": coords})
 
@@ -202,7 +210,6 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
 def _frame_words(params, frame, dictionary, video, layout):
     """Input and expected output words of a well-formed frame, from the PFV
     volume of model.extract (a second path besides model.video)."""
-    from ..model.extract import extract_pfv
     frame = np.asarray(frame)
     h, w = frame.shape
     rows, cols = np.divmod(np.arange(h * w), w)
@@ -226,7 +233,6 @@ def _frame_words(params, frame, dictionary, video, layout):
 
 
 def _largest_request_cycles(params):
-    from ..hdl.summation import summer_cycles
     return summer_cycles([(params.max_quadrant, params.max_quadrant)] * 4, params.sum_lanes)
 
 
@@ -246,11 +252,6 @@ def pool_case(params, volume, rects, *, tag_bits=8, idle=0.0, backpressure=0.0, 
     FV = 0 and the code of check_requests for the others.
     """
     from amaranth.hdl import unsigned
-    from ..hdl.layouts import pixel_tag_layout
-    from ..hdl.requests import request_layout
-    from ..hdl.summation import result_layout
-    from ..hdl.threshold import pfv_layout
-    from ..model.pool import check_requests, pool_features
     h, w = volume.shape[:2]
     rects = np.asarray(rects, np.int64).reshape(-1, 4)
     # the request ports hold row_bits / col_bits: corners beyond wrap, as the hardware sees them
@@ -300,8 +301,6 @@ def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=
     with an error), the FV where want_fv, the error code and the tag.
     """
     from amaranth.hdl import unsigned
-    from ..hdl.region_classifier import region_request_layout, region_result_layout
-    from ..model.pool import check_requests, pool_features
     h, w = volume.shape[:2]
     rects = np.asarray(rects, np.int64).reshape(-1, 4)
     rects = rects & np.array([(1 << params.row_bits) - 1, (1 << params.col_bits) - 1] * 2)
@@ -342,8 +341,6 @@ def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=
 def pfv_items(params, volume, *, error_at=None):
     """The extractor's item stream of one frame's PFV volume, as words; with
     `error_at` = n, the frame breaks off after n items with an error item."""
-    from ..hdl.layouts import pixel_tag_layout
-    from ..hdl.threshold import pfv_layout
     item = pfv_layout(params, pixel_tag_layout(params))
     tag = item["tag"].offset
     at = {name: tag + item["tag"].shape[name].offset for name in ("row", "col", "first", "last",
@@ -383,10 +380,6 @@ def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0,
     rule broken, and every group must finish.
     """
     from amaranth.hdl import unsigned
-    from ..hdl.band_pooler import group_tag_layout
-    from ..hdl.requests import request_layout
-    from ..hdl.summation import result_layout
-    from ..model.store import group_results
     gtag = group_tag_layout(unsigned(tag_bits))
     req, res = request_layout(params, gtag), result_layout(params, gtag)
     limit = (1 << tag_bits) - 1
@@ -428,8 +421,6 @@ def region_band_case(params, frames, groups, model, *, want_fv=None, tag_bits=8,
     classified by `model` (FV = 0 for a request with an error), the FV where
     want_fv, the error code, the tag and the group's last flag."""
     from amaranth.hdl import unsigned
-    from ..hdl.region_classifier import region_request_layout, region_result_layout
-    from ..model.store import group_results
     req = region_request_layout(params, unsigned(tag_bits), "band")
     res = region_result_layout(params, unsigned(tag_bits), "band")
     limit = (1 << tag_bits) - 1

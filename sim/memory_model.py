@@ -137,7 +137,6 @@ class AvalonMemoryModel(wiring.Component):
         p, t, bus = self.params, self.timing, self.bus
         head = data.View(_command_layout(p), queue.r_data)
         sent = Signal(p.burst_bits)
-        last_due = Signal(32)
         rd = store.read_port()
         go = queue.r_rdy & ((now - head.due)[:32] < (1 << 31)) & ~(rnd[20:28] < t.gap)
         m.d.comb += [rd.addr.eq((head.word + sent)[:word_bits]), rd.en.eq(1)]

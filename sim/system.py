@@ -6,8 +6,14 @@ of reads and writes, in order) and answers reads on `csr_data`; the external
 memory is the model of sim.memory_model; the pixel domain runs on the core
 clock (the crossing itself is tested in tests/test_video_input.py), or, with
 video_clock="sync", the video input has no crossing at all.
-system_case builds the stimulus of a full run and the golden model's answers.
+The stimulus of a whole-core run is built in one place: CoreProgram (the
+register loads, CONTROL.ENABLE and the ID_MAGIC read), request_word and
+run_budget, used by CoreRun (the driver's runs: brfcore.driver) and by
+system_case (the tests' and benchmarks' runs with the golden model's answers
+as the expected outputs, resets and malformed frames included).
 """
+
+from dataclasses import dataclass, field
 
 import numpy as np
 from amaranth.hdl import ClockDomain, ClockSignal, Module, ResetSignal, unsigned
@@ -15,12 +21,25 @@ from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..hdl.core import Core, core_request_layout, core_result_layout
+from ..model import extract_pfv
 from ..model.avalon_video import control_packet, video_packet
+from ..model.core import FrameResult
+from ..model.pool import check_requests, fits_request_fields
+from ..model.store import group_results
+from ..programs import classifier_program, dictionary_program
 from ..registers import RegisterMap
+from ..spec import MAGIC, RequestError
+from .cases import Case
 from .engine import BenchConfig
 from .memory_model import AvalonMemoryModel, MemoryTiming
 
-__all__ = ["SystemBench", "system_case", "video_beats", "video_beat_layout", "csr_layout"]
+__all__ = ["SystemBench", "CoreProgram", "CoreRun", "RunStats", "HardwareMismatch",
+           "STATUS_REGISTERS", "request_word", "run_budget", "system_case", "video_beats",
+           "video_beat_layout", "csr_layout"]
+
+STATUS_REGISTERS = ("STATUS", "ERROR_FLAGS", "FRAME_COUNT", "VIDEO_ERROR_COUNT",
+                    "REQUEST_ERROR_COUNT", "OVERFLOW_COUNT", "VIDEO_OVERFLOW_COUNT",
+                    "VIDEO_MISMATCH_COUNT")
 
 
 def video_beat_layout(params):
@@ -93,6 +112,178 @@ def video_beats(params, frame, *, cut=None):
             .as_value().value for b in beats]
 
 
+class CoreProgram:
+    """The register side of every whole-core run: the dictionary and class
+    matrix loads (brfcore.programs), CONTROL.ENABLE and the ID_MAGIC read, as
+    bench inputs (`inputs`); video and requests start on cycle `start`, after
+    the loads."""
+
+    def __init__(self, params, dictionary, classifier):
+        self.rmap, self._access = RegisterMap(params), csr_layout(params)
+        setup = dictionary_program(params, dictionary) + classifier_program(params, classifier)
+        setup += [(self.rmap.offset("CONTROL"), self.rmap.encode("CONTROL", ENABLE=1))]
+        self.inputs = [self.write(a, w) for a, w in setup] + [self.read("ID_MAGIC")]
+        self.start = 2 * len(setup) + 100
+
+    def write(self, address, word):
+        """The bench input of a register write."""
+        return ("csr", self._access.const({"address": address // 4, "data": word, "write": 1})
+                .as_value().value)
+
+    def read(self, name, after=None):
+        """The bench input of a register read (after the port `after` has finished)."""
+        item = ("csr", self._access.const({"address": self.rmap.offset(name) // 4})
+                .as_value().value)
+        return item + ((f"after:{after}",) if after else ())
+
+
+def request_word(params, rect, *, tag, want_fv, last):
+    """A request of the core's request sink (hdl.core.core_request_layout)."""
+    return core_request_layout(params).const({
+        "r0": int(rect[0]), "c0": int(rect[1]), "r1": int(rect[2]), "c1": int(rect[3]),
+        "tag": {"tag": {"want_fv": int(want_fv), "tag": tag}, "last": int(last)}}
+    ).as_value().value
+
+
+def run_budget(params, inputs, requests, frames):
+    """The cycles a run may take before the bench gives up (a hang, not a
+    slow core): every input, every request classified row by row, every
+    frame's pixels."""
+    return 4 * len(inputs) + requests * (params.num_classes * params.feature_len + 6000) \
+        + sum(20 * np.asarray(f).size + 2000 for f in frames)
+
+
+@dataclass
+class RunStats:
+    """What a hardware run took and what its status registers said."""
+    cycles: int                 # from reset to the last result
+    frames: int
+    cycles_per_frame: float
+    requests_sent: int          # through the request sink, the hidden ones included
+    host_answered: int          # requests the fields cannot carry, answered by the driver
+    avalon_violations: int      # Avalon-MM rule breaches the memory model counted
+    stream_violations: list     # stream rule breaches on the bench's outputs
+    status: dict = field(default_factory=dict)    # {register: {field: value}}
+
+
+class HardwareMismatch(AssertionError):
+    """The simulated core answered differently from the golden model."""
+
+
+@dataclass
+class _FramePlan:
+    shape: tuple
+    rects: np.ndarray           # (N, 4) the user's requests
+    want: np.ndarray            # (N,) bool
+    sent: np.ndarray            # indices of the requests sent to the core, in order
+    hidden: int                 # hidden 1x1 requests after them (0 or 1)
+
+
+class CoreRun:
+    """One simulation of the whole core as the driver runs it: the stimulus
+    (`case`: the loads, CONTROL.ENABLE, the frames, every frame's requests,
+    the status read back) and `decode`, which turns the bench's outputs into
+    [FrameResult] and RunStats.
+
+    What users never see (docs/spec.md section 10): a frame with no request
+    is sent one hidden 1x1 request at its bottom-right pixel, and the last
+    frame's group ends with one, so that every frame is counted before the
+    status is read; their results are dropped. A request that the request
+    fields cannot carry is not sent (`_host_answers`)."""
+
+    def __init__(self, params, dictionary, classifier, frames, groups, wants, *, idle=0.0,
+                 backpressure=0.0, seed=0):
+        self.params, self.classifier = params, classifier
+        self.program = program = CoreProgram(params, dictionary, classifier)
+        self.rmap = program.rmap
+        self.frames = []
+        for n, (frame, rects, want) in enumerate(zip(frames, groups, wants)):
+            sent = np.flatnonzero(fits_request_fields(rects, params))
+            last = n == len(frames) - 1
+            self.frames.append(_FramePlan(frame.shape, rects, want, sent,
+                                          int(last or len(sent) == 0)))
+        inputs = list(program.inputs)
+        for frame in frames:
+            inputs += [("video", w, program.start) for w in video_beats(params, frame)]
+        self.requests = self._requests()
+        inputs += [("requests", word, program.start) for word, _, _ in self.requests]
+        inputs += [program.read(name, "results") for name in STATUS_REGISTERS]
+        config = BenchConfig(inputs=inputs, outputs={"results": len(self.requests),
+                                                     "csr_data": 1 + len(STATUS_REGISTERS)},
+                             idle=idle, backpressure=backpressure, seed=seed, lanes=True,
+                             max_cycles=run_budget(params, inputs, len(self.requests), frames),
+                             drain_cycles=64, probes=["violations"])
+        self.case = Case(config, {})
+
+    def _requests(self):
+        """[(request word, tag, want_fv)] in the order the core takes them."""
+        out = []
+        for plan in self.frames:
+            h, x = plan.shape
+            items = [(plan.rects[k], bool(plan.want[k])) for k in plan.sent]
+            items += [((h - 1, x - 1, h - 1, x - 1), False)] * plan.hidden
+            for k, (rect, want) in enumerate(items):
+                tag = len(out) & 0xFFFF
+                out.append((request_word(self.params, rect, tag=tag, want_fv=want,
+                                         last=k == len(items) - 1), tag, want))
+        return out
+
+    def decode(self, outcome):
+        """([FrameResult], RunStats) of a BenchResult."""
+        from amaranth.lib import data
+        p, rows = self.params, len(self.classifier.bias)
+        answers = outcome.outputs["csr_data"]
+        if answers[0] != MAGIC:
+            raise RuntimeError(f"ID_MAGIC reads {answers[0]:#x}, not {MAGIC:#x}: "
+                               f"the register interface does not answer")
+        layout, words = core_result_layout(p), iter(outcome.outputs["results"])
+        results, seq = [], 0
+        for f, plan in enumerate(self.frames):
+            result = self._host_answers(plan)
+            items = list(plan.sent) + [None] * plan.hidden
+            for k, n in enumerate(items):
+                value = data.Const(layout, next(words))
+                _, tag, want = self.requests[seq]
+                got = (value.tag.tag, value.tag.last, value.want_fv)
+                if got != (tag, int(k == len(items) - 1), int(want)):
+                    raise HardwareMismatch(f"result {seq} (frame {f}) carries tag, last, "
+                                           f"want_fv = {got}, expected "
+                                           f"{(tag, int(k == len(items) - 1), int(want))}")
+                seq += 1
+                if n is None:
+                    continue
+                result.errors[n] = value.tag.error
+                result.labels[n] = value.label
+                result.likelihoods[n] = [value.likelihoods[j] for j in range(rows)]
+                result.fvs[n] = [value.fv[g] for g in range(p.feature_len)]
+            results.append(result)
+        status = {name: self.rmap.decode(name, word)
+                  for name, word in zip(STATUS_REGISTERS, answers[1:])}
+        stats = RunStats(cycles=outcome.cycles, frames=len(self.frames),
+                         cycles_per_frame=outcome.cycles / max(1, len(self.frames)),
+                         requests_sent=len(self.requests),
+                         host_answered=sum(len(f.rects) - len(f.sent) for f in self.frames),
+                         avalon_violations=outcome.probes.get("violations"),
+                         stream_violations=list(outcome.violations), status=status)
+        return results, stats
+
+    def _host_answers(self, plan):
+        """A FrameResult with the requests the core is not sent answered as it
+        would (out of frame: FV 0, the biases); the others to be filled in."""
+        n, p = len(plan.rects), self.params
+        fvs = np.zeros((n, p.feature_len), np.int64)
+        errors = check_requests(plan.rects, plan.shape, p).astype(np.int64)
+        return FrameResult(fvs, self.classifier.likelihoods(fvs), self.classifier.labels(fvs),
+                           errors)
+
+    def expected_status(self, expected):
+        """{register: VALUE} the status counters should read after the run."""
+        errors = sum(int((r.errors[plan.sent] != RequestError.OK).sum())
+                     for r, plan in zip(expected, self.frames))
+        return {"FRAME_COUNT": len(self.frames) & 0xFFFF, "VIDEO_ERROR_COUNT": 0,
+                "REQUEST_ERROR_COUNT": errors, "OVERFLOW_COUNT": 0}
+
+
 def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idle=0.0,
                 backpressure=0.0, seed=0):
     """A full run: the dictionary and the class matrix loaded through the
@@ -112,26 +303,9 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
     docs/spec.md section 10). Expected:
     extract_pfv -> model.store.group_results -> model.likelihoods / labels.
     """
-    from ..model import extract_pfv
-    from ..model.pool import fits_request_fields
-    from ..model.store import group_results
-    from ..programs import classifier_program, dictionary_program
-    from .cases import Case
-    rmap = RegisterMap(params)
-    access = csr_layout(params)
-
-    def write(address, word):
-        return ("csr", access.const({"address": address // 4, "data": word, "write": 1})
-                .as_value().value)
-
-    def read(name, after=None):
-        item = ("csr", access.const({"address": rmap.offset(name) // 4}).as_value().value)
-        return item + ((f"after:{after}",) if after else ())
-
-    setup = dictionary_program(params, dictionary) + classifier_program(params, model)
-    setup += [(rmap.offset("CONTROL"), rmap.encode("CONTROL", ENABLE=1))]
-    inputs = [write(a, w) for a, w in setup] + [read("ID_MAGIC")]
-    start = 2 * len(setup) + 100                   # video and requests after the loads
+    program = CoreProgram(params, dictionary, model)
+    rmap, write, read = program.rmap, program.write, program.read
+    inputs, start = list(program.inputs), program.start
     errors = 0
     if reset_at is not None:
         if reset_at < start + 50:
@@ -157,7 +331,7 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
     if len(groups) != len(good):
         raise ValueError(f"{len(groups)} request groups for {len(good)} frames")
 
-    req, res = core_request_layout(params), core_result_layout(params)
+    res = core_result_layout(params)
     for rects in groups:           # what the request fields cannot carry, the driver answers
         rects = np.asarray(rects, np.int64).reshape(-1, 4)
         for rect in rects[~fits_request_fields(rects, params)].tolist():
@@ -170,10 +344,8 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
         cl, labels = model.likelihoods(fvs), model.labels(fvs)
         for k, rect in enumerate(np.asarray(rects, np.int64).reshape(-1, 4).tolist()):
             last, want = int(k == len(rects) - 1), tag % 2
-            inputs.append(("requests", req.const({
-                "r0": rect[0], "c0": rect[1], "r1": rect[2], "c1": rect[3],
-                "tag": {"tag": {"want_fv": want, "tag": tag}, "last": last}})
-                .as_value().value, start))
+            inputs.append(("requests", request_word(params, rect, tag=tag, want_fv=want,
+                                                    last=last), start))
             word = res.const({
                 "likelihoods": [int(v) for v in cl[k]] + [0] * (params.num_classes - rows),
                 "label": int(labels[k]), "fv": fvs[k].tolist(), "want_fv": want,
@@ -184,9 +356,9 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
     inputs += [read(name, "results") for name in
                ("FRAME_COUNT", "VIDEO_ERROR_COUNT", "REQUEST_ERROR_COUNT")]
     cut_frames = errors - (reset_at is not None)
-    answers = [0x42524643, len(good) - cut_frames, errors, bad_requests]
-    budget = len(inputs) * 4 + sum(len(g) for g in groups) * (
-        params.num_classes * params.feature_len + 6000) + 20 * params.frame_words
+    answers = [MAGIC, len(good) - cut_frames, errors, bad_requests]
+    budget = run_budget(params, inputs, sum(len(g) for g in groups),
+                        [f[0] if isinstance(f, tuple) else f for f in frames])
     config = BenchConfig(inputs=inputs, outputs={"results": len(expected), "csr_data": 4},
                          idle=idle, backpressure=backpressure, seed=seed, lanes=True,
                          max_cycles=budget, drain_cycles=64, probes=["violations"])

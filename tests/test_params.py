@@ -67,3 +67,41 @@ def test_derived_widths_hold_their_extremes(kw):
 def test_replace_validates():
     with pytest.raises(ValueError):
         CoreParams().replace(num_fields=2000)
+
+
+def test_fold_macs_and_pooling_defaults():
+    p = CoreParams()
+    assert (p.fold, p.cycles_per_pixel) == (100, 1)           # a pixel per clock
+    assert (p.macs, p.mac_groups) == (20, 20)                  # the paper's 20 MACs
+    assert p.pooling == "summer"
+    assert CoreParams(num_fields=3).macs == 12                 # at most G = 4K
+    assert (CoreParams(fold=20).cycles_per_pixel, CoreParams(fold=7).cycles_per_pixel) == (5, 15)
+    assert CoreParams(num_fields=5, macs=6).mac_groups == 4    # 20 = 6 + 6 + 6 + 2
+    # a default is derived again on replace, a value given is kept (and checked)
+    assert CoreParams().replace(num_fields=50).fold == 50
+    assert CoreParams().replace(num_fields=3).macs == 12
+    assert CoreParams(fold=20).replace(num_fields=50).fold == 20
+    assert CoreParams(macs=10).replace(num_fields=50).macs == 10
+    with pytest.raises(ValueError, match="fold = 20 is out of range: allowed 1..10"):
+        CoreParams(fold=20).replace(num_fields=10)
+
+
+@pytest.mark.parametrize("kw, error, message", [
+    ({"fold": 0}, ValueError, r"fold = 0 is out of range: allowed 1..100 \(num_fields\)"),
+    ({"fold": 101}, ValueError, r"fold = 101 is out of range: allowed 1..100 \(num_fields\)"),
+    ({"num_fields": 7, "fold": 8}, ValueError, r"fold = 8 is out of range: allowed 1..7 "),
+    ({"fold": 2.0}, TypeError, r"fold must be an integer or None, not 2.0"),
+    ({"fold": True}, TypeError, r"fold must be an integer or None, not True"),
+    ({"num_fields": 5, "macs": 0}, ValueError,
+     r"macs = 0 is out of range: allowed 1..20 \(feature_len\)"),
+    ({"num_fields": 5, "macs": 21}, ValueError,
+     r"macs = 21 is out of range: allowed 1..20 \(feature_len\)"),
+    ({"macs": 2.0}, TypeError, r"macs must be an integer or None, not 2.0"),
+    ({"macs": True}, TypeError, r"macs must be an integer or None, not True"),
+    ({"pooling": "integral"}, ValueError,
+     r"pooling = 'integral' is not supported: allowed 'summer' \(hdl.summation.QuadrantSummer\)"),
+    ({"pooling": None}, TypeError, r"pooling must be a string, not None"),
+])
+def test_fold_macs_and_pooling_rejected(kw, error, message):
+    with pytest.raises(error, match=message):
+        CoreParams(**kw)

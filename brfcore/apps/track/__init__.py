@@ -1,0 +1,9 @@
+"""Tracking many objects on the core (main text section 5, the Appendix): the
+tracker (tracker.py), `brfcore track` (cli.py) and `brfcore bench tracking`
+(bench.py)."""
+
+from .tracker import (TargetState, Tracker, TrackerConfig, box_centres, default_track_params,
+                      track_sequence)
+
+__all__ = ["TargetState", "Tracker", "TrackerConfig", "box_centres", "default_track_params",
+           "track_sequence"]

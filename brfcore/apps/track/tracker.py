@@ -1,0 +1,766 @@
+"""Classification-based multi-object tracking on the core (supplementary §3, Appendix).
+
+Built only on the host driver (brfcore.driver): for every video frame ONE
+core.process call, over ONE frame (one PFV volume) that serves every target.
+
+The paper's tracker, per target:
+
+    train   25 target crops (the target box shifted by -2..+2 pixels in x and
+            y) and background crops on the grid of the Appendix's shift vector
+            [3 4 .. 20 22 .. 32 35 38 41 45] (plus and minus, 0 included; 57 x
+            57 - 1 offsets), all resized to 16 x 16; their 4K FVs train a linear
+            SVM (100 iterations on the first frame, 10 after, warm started);
+            the training is rejected when the new hyperplane's projection on
+            the old one (the cosine of their normals) is below 0.9.
+    detect  every 16 x 16 window whose centre is within 30 pixels (x and y)
+            of the last position is scored; a window is a detection when the
+            projection of its FV on the hyperplane (its signed distance to it,
+            (w.x + b) / |w| on standardized FVs) is at least 0.1; the
+            detections' centres (target pixels) are clustered by a Gaussian
+            mixture whose number of components minimises the AIC, the
+            component nearest the last centre is kept, and its mean is the new
+            centre. Fewer than 2 target pixels in it: the target is lost for that
+            frame (its box stays, no training), and it resumes on the first
+            frame with at least 2 again.
+
+Choices the paper leaves open (TrackerConfig; docs/results/tracking.md has
+the measurements behind each):
+    units         the Appendix's target and background shifts in pixels of the
+                  16 x 16 resized target ("window", the default: a crop shifted
+                  by 2 is 2/16 of the target off, for every target size) or of
+                  the video frame ("frame")
+    search_units  the search radius in pixels of the video frame ("frame", the
+                  default: the paper's "30 pixel neighborhood") or of the grid
+                  ("window": +-30 grid pixels, 1.9 target sides)
+    train_every   the paper trains "periodically": every 5th frame here (when
+                  the target is found on it); the detection runs on every frame
+    keep_first    the first frame's samples, the only labels known to be right,
+                  are in every training
+    history       so are the last 4 accepted trainings' (about 20 frames of
+                  labels: one off estimate is a fifth of the positives)
+    normalize     the FV as a unit vector (L2) before standardization: the SVM
+                  sees the pattern of the fields' counts, not their overall
+                  level (which motion blur lowers)
+    regularization  0.01 on standardized FVs
+    hypotheses    5: each target is tracked as five hypotheses started one
+                  pixel apart (regions of the same core call), its box their
+                  median centre; one that strays a quarter of the target's
+                  side from it is moved back; the median is of the
+                  hypotheses found on the frame, a lost one (its box left
+                  behind) has no vote
+    train_stagger 2: the hypotheses train on different frames (hypothesis k
+                  2k frames before the first, modulo train_every: with five,
+                  one of them trains on every frame)
+The 10 iterations of each training start from the current hyperplane.
+
+How it maps onto the core. Resizing is a resampling of the search region: each
+target's region (around its last centre, far enough for the search and the
+background shifts) is resampled by sx = 16 / w, sy = 16 / h (anti-aliased), so
+that the target is a 16 x 16 window; a crop shifted by (dx, dy) pixels is
+the window shifted by (dx * ux, dy * uy) grid pixels (u = 1 in window units,
+the scale in frame units). The background offsets are rounded to whole grid
+pixels and deduplicated, those on the target crops dropped, those whose window
+centre leaves the frame dropped; the 25 target crops sit at the detection's
+fractional position, each the bilinear blend of its four nearest windows (the
+four, weighted by their shares, are the SVM's positive samples). The grid of
+the shift vector with 0 has 57 x 57 - 1 = 3,248 offsets; the Appendix counts
+3,025 (= 55 x 55), which its vector as printed does not give.
+The targets' regions are packed side by
+side into one mosaic frame: the core's frame. Every window is a 16 x 16
+request at least `margin` (2) pixels inside its region, so that no patch of
+it reaches a neighbour's region: each target's FVs are those its region alone
+would give.
+
+The requests of a frame must all be known before the call, while the training
+crops are placed at the position the detection finds. So the call asks, per
+target, for the FVs of every window within 30 + 2 pixels of the last position
+(the search windows and every possible target crop) and of the background grid
+around the last position; after the detection the target crops are the
+windows around the new position +-2, the background the grid windows not on
+them (a blend partner beyond that reach, after a detection at the very edge
+of the search, is left out).
+The background grid is thus centred on the last position rather than the new
+one (a few pixels apart); that is the one freedom taken.
+
+Scores: the class matrix is loaded into the core, one row per target (row j is
+target j's hyperplane, its standardization folded in, quantized with a scale
+of its own, kept by the host), and a window's score is its core likelihood
+in its target's row divided by that scale: the core classifies, the host only
+rescales. `scores="host"` instead computes w.FV + b in floating point from the
+FVs (the FVs are fetched for training in any case).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...driver import open_core
+from ...model import QuantizedClassifier, default_dictionary
+from ...model.classify import scale_dot_product
+from ...model.images import to_grey
+from ...params import CoreParams
+
+__all__ = ["TrackerConfig", "Tracker", "TargetState", "track_sequence", "cluster_detections",
+           "fit_svm", "hyperplane_projection", "resample_region", "default_track_params",
+           "box_centres", "BACKGROUND_SHIFTS", "HYPOTHESIS_SHIFTS"]
+
+# the hypotheses' starts: the given box shifted by (dx, dy) frame pixels
+HYPOTHESIS_SHIFTS = ((0, 0), (1, 1), (-1, -1), (1, -1), (-1, 1))
+
+BACKGROUND_SHIFTS = (3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 22, 24,
+                     26, 28, 30, 32, 35, 38, 41, 45)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """The tracker's parameters; the defaults are the Appendix's.
+
+    window            side of the resized target (16)
+    target_shift      target crops shifted by -target_shift..+target_shift pixels (2)
+    background_shifts the shift vector of the background crops (plus and minus)
+    search            pixels around the last position searched (30)
+    first_iterations  SVM iterations on the first frame (100)
+    iterations        SVM iterations after it (10)
+    min_projection    training rejected below this cosine of new and old normals (0.9)
+    min_score         a window is a detection from this decision value up (0.1)
+    min_detections    target pixels needed in the kept cluster, else lost (2)
+    max_components    largest Gaussian mixture tried by the AIC (not in the paper)
+    regularization    L2 weight of the SVM on standardized FVs (not in the paper)
+    margin            grid pixels between a window and its region's edge (patches)
+    units             "window": the target and background shifts in pixels of the
+                      16 x 16 grid; "frame": in pixels of the video frame
+    search_units      the same choice for the search radius ("frame": the paper's
+                      "30 pixel neighborhood" of the video frame)
+    keep_first        train on the first frame's samples too, every time
+    class_weight      "balanced": the two classes weigh the same in the SVM's loss
+                      (25 positives against ~3,000 negatives); "sample": every
+                      sample the same (the negatives dominate)
+    train_every       train on every n-th frame only (the paper: "periodically")
+    normalize         FVs scaled to unit length (L2) before standardization: the
+                      SVM and the detection see the FV's direction, not its
+                      overall activity (the core's dot product, divided by |FV|)
+    history           samples of the last `history` accepted trainings kept and
+                      trained on with the current frame's (and the first's)
+    hypotheses        each target tracked as this many hypotheses (not in the
+                      paper), started from its box shifted by the first of
+                      HYPOTHESIS_SHIFTS; the target's centre is the median of
+                      those found on the frame (of all when none is)
+    resync            a hypothesis farther than this many target sides (the
+                      shorter) from the median is moved onto it, its classifier
+                      kept
+    train_stagger     hypothesis k trains train_stagger * k frames (mod
+                      train_every) before the first: their trainings fall on
+                      different frames, their self-made labels less alike (0:
+                      all on the same frames)
+    """
+    window: int = 16
+    target_shift: int = 2
+    background_shifts: tuple = BACKGROUND_SHIFTS
+    search: int = 30
+    first_iterations: int = 100
+    iterations: int = 10
+    min_projection: float = 0.9
+    min_score: float = 0.1
+    min_detections: int = 2
+    max_components: int = 4
+    regularization: float = 0.01
+    margin: int = 2
+    units: str = "window"
+    keep_first: bool = True
+    class_weight: str = "balanced"
+    train_every: int = 5
+    normalize: bool = True
+    history: int = 4
+    search_units: str = "frame"
+    hypotheses: int = 5
+    resync: float = 0.25
+    train_stagger: int = 2
+
+    def __post_init__(self):
+        def integer(name, low, high=None):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or \
+                    value < low or (high is not None and value > high):
+                allowed = f">= {low}" if high is None else f"{low}..{high}"
+                raise ValueError(f"{name} = {value!r} is out of range: allowed an integer "
+                                 f"{allowed}")
+
+        def choice(name, allowed):
+            value = getattr(self, name)
+            if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
+                raise ValueError(f"{name} = {value!r}: allowed "
+                                 f"{' or '.join(map(repr, allowed))}")
+
+        def real(name, allowed, test):
+            value = getattr(self, name)
+            number = isinstance(value, (int, float, np.integer, np.floating)) and \
+                not isinstance(value, bool) and bool(np.isfinite(value))
+            if not (number and test(value)):
+                raise ValueError(f"{name} = {value!r} is out of range: allowed {allowed}")
+
+        for name in ("window", "search", "first_iterations", "iterations", "min_detections",
+                     "max_components", "train_every"):
+            integer(name, 1)
+        integer("target_shift", 0)
+        integer("history", 0)
+        integer("train_stagger", 0)
+        integer("margin", 2)                    # a patch reaches 2 pixels beyond its pixel
+        if self.window % 2:
+            raise ValueError(f"window = {self.window} must be even (four equal quadrants): "
+                             f"allowed an even integer >= 2")
+        shifts = self.background_shifts
+        shifts = tuple(shifts) if isinstance(shifts, (tuple, list, np.ndarray)) else ()
+        if not shifts or any(isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                             or v <= self.target_shift for v in shifts):
+            raise ValueError(f"background_shifts = {self.background_shifts!r}: allowed a "
+                             f"non-empty sequence of integers larger than target_shift = "
+                             f"{self.target_shift}")
+        object.__setattr__(self, "background_shifts", tuple(int(v) for v in shifts))
+        real("min_projection", "0 < min_projection <= 1", lambda v: 0 < v <= 1)
+        real("min_score", "a finite number", lambda v: True)
+        real("regularization", "a finite number > 0", lambda v: v > 0)
+        real("resync", "a finite number > 0", lambda v: v > 0)
+        integer("hypotheses", 1, len(HYPOTHESIS_SHIFTS))
+        choice("units", ("window", "frame"))
+        choice("search_units", ("window", "frame"))
+        choice("class_weight", ("balanced", "sample"))
+        choice("keep_first", (True, False))
+        choice("normalize", (True, False))
+
+
+def default_track_params(num_targets=1, hypotheses=1):
+    """The core configuration the tracker uses by default: the paper's core
+    (K = 100, W = 4, 640 x 512 frames) with a class row per hypothesis."""
+    return CoreParams(num_classes=max(2, min(256, num_targets * hypotheses)))
+
+
+# -- resampling ------------------------------------------------------------------------------
+
+def resample_region(frame, centre, scale, anchor, shape):
+    """A region of `frame` resampled by `scale` = (sy, sx): grid pixel (i, j)
+    samples frame point (row, col) = centre + ((i, j) + 0.5 - anchor) / scale,
+    in continuous coordinates (pixel n spans [n, n + 1)); bilinear after a
+    Gaussian anti-aliasing blur of sigma (1/s - 1) / 2 per axis when downscaling;
+    outside the frame the nearest edge pixel. uint8 (rows, cols) = shape."""
+    from scipy.ndimage import gaussian_filter, map_coordinates
+    frame = np.asarray(frame)
+    (cy, cx), (sy, sx), (ay, ax) = centre, scale, anchor
+    rows = cy + (np.arange(shape[0]) + 0.5 - ay) / sy - 0.5      # pixel-index coordinates
+    cols = cx + (np.arange(shape[1]) + 0.5 - ax) / sx - 0.5
+    sigma = (max(0.0, (1 / sy - 1) / 2), max(0.0, (1 / sx - 1) / 2))
+    pad = [int(np.ceil(3 * s)) + 2 for s in sigma]
+    r0 = int(np.clip(np.floor(rows[0]) - pad[0], 0, frame.shape[0] - 1))
+    r1 = int(np.clip(np.ceil(rows[-1]) + pad[0] + 1, r0 + 1, frame.shape[0]))
+    c0 = int(np.clip(np.floor(cols[0]) - pad[1], 0, frame.shape[1] - 1))
+    c1 = int(np.clip(np.ceil(cols[-1]) + pad[1] + 1, c0 + 1, frame.shape[1]))
+    crop = frame[r0:r1, c0:c1].astype(np.float64)
+    if sigma[0] or sigma[1]:
+        crop = gaussian_filter(crop, sigma, mode="nearest")
+    rr, cc = np.meshgrid(rows - r0, cols - c0, indexing="ij")
+    out = map_coordinates(crop, [rr, cc], order=1, mode="nearest")
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
+# -- the online SVM ----------------------------------------------------------------------
+
+def fit_svm(x, y, w0=None, b0=0.0, *, iterations, regularization, sample_weight=None,
+            balanced=True):
+    """A linear SVM (L2-regularized squared hinge, the two classes weighted
+    equally) trained by at most `iterations` L-BFGS iterations from (w0, b0).
+
+    x (N, D) float, y (N,) in {-1, +1}, sample_weight (N,) >= 0 or None.
+    Returns (w, b)."""
+    from scipy.optimize import minimize
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    pos = y > 0
+    if pos.all() or not pos.any():
+        raise ValueError("the SVM needs samples of both classes")
+    sw = np.ones(len(y)) if sample_weight is None else np.asarray(sample_weight, np.float64)
+    if balanced:
+        weight = np.where(pos, 0.5 * sw / sw[pos].sum(), 0.5 * sw / sw[~pos].sum())
+    else:
+        weight = sw / sw.sum()
+    lam = regularization
+
+    def loss(theta):
+        w, b = theta[:-1], theta[-1]
+        m = np.maximum(0.0, 1.0 - y * (x @ w + b))
+        g = -2.0 * weight * y * m
+        return (weight * m * m).sum() + 0.5 * lam * w @ w, np.r_[x.T @ g + lam * w, g.sum()]
+
+    theta0 = np.r_[np.zeros(x.shape[1]) if w0 is None else w0, b0]
+    res = minimize(loss, theta0, jac=True, method="L-BFGS-B",
+                   options={"maxiter": int(iterations)})
+    return res.x[:-1].copy(), float(res.x[-1])
+
+
+def hyperplane_projection(w_new, w_old):
+    """The projection of the new hyperplane's unit normal on the old one's (cosine)."""
+    n = np.linalg.norm(w_new) * np.linalg.norm(w_old)
+    return float(w_new @ w_old / n) if n > 0 else 0.0
+
+
+# -- clustering of target pixels ---------------------------------------------------------------
+
+def cluster_detections(points, previous, *, max_components=4, seed=0):
+    """(mask of the points in the kept cluster, number of components).
+
+    A Gaussian mixture (full covariances) is fitted for 1..max_components
+    components (no more than the distinct points); the count with the smallest
+    AIC is kept, and of its components the one whose mean is nearest
+    `previous`; the points it labels are the kept cluster."""
+    from sklearn.mixture import GaussianMixture
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    if len(points) == 0:
+        return np.zeros(0, bool), 0
+    distinct = len(np.unique(points, axis=0))
+    if distinct < 3:
+        return np.ones(len(points), bool), 1
+    best = None
+    for n in range(1, min(max_components, distinct - 1) + 1):
+        gmm = GaussianMixture(n, covariance_type="full", reg_covar=0.1, random_state=seed,
+                              max_iter=100).fit(points)
+        aic = gmm.aic(points)
+        if best is None or aic < best[0] - 1e-9:
+            best = (aic, gmm)
+    gmm = best[1]
+    labels = gmm.predict(points)
+    present = np.unique(labels)
+    means = gmm.means_[present]
+    keep = present[np.argmin(((means - np.asarray(previous, float)) ** 2).sum(axis=1))]
+    return labels == keep, gmm.n_components
+
+
+# -- the tracker -----------------------------------------------------------------------------
+
+@dataclass
+class TargetState:
+    """One target: its box, its grid and its classifier."""
+    box: np.ndarray                      # x, y, w, h (frame pixels, top-left corner)
+    scale: tuple                         # (sy, sx): grid pixels per frame pixel
+    w: np.ndarray = None                 # hyperplane on standardized FVs
+    b: float = 0.0
+    mean: np.ndarray = None              # standardization of the first frame's samples
+    std: np.ndarray = None
+    lost: bool = False
+    detections: int = 0                  # target pixels in the kept cluster, last frame
+    components: int = 0                  # mixture components the AIC chose, last frame
+    rejected: int = 0                    # trainings rejected so far
+    trained: int = 0                     # trainings accepted so far
+    memory: tuple = None                 # the first frame's samples (standardized), weights
+    recent: list = None                  # the last accepted trainings' samples (history)
+
+    @property
+    def centre(self):
+        x, y, w, h = self.box
+        return np.array([y + h / 2, x + w / 2])             # (row, col)
+
+
+@dataclass
+class _Frame:
+    """One core call's result and each of its FVs' divisor (_lengths)."""
+    result: object
+    lengths: np.ndarray
+
+    def features(self, rows):
+        """The FVs of `rows` as the SVM sees them (before standardization):
+        as counted, or scaled to unit length (normalize)."""
+        return self.result.fvs[rows].astype(np.float64) / self.lengths[rows, None]
+
+
+@dataclass
+class _Plan:
+    """One target's region and requests in one frame."""
+    tile: np.ndarray
+    offsets: np.ndarray                  # (N, 2) window offsets (dr, dc) from the anchor window
+    search: np.ndarray                   # (N,) bool: scored for detection
+    background: np.ndarray               # (N,) bool: on the background grid
+    anchor: tuple                        # (r, c) of the anchor window in the tile
+    at: tuple = (0, 0)                   # tile's top-left in the mosaic
+
+
+class Tracker:
+    """Tracks boxes through a video on a core (brfcore.driver).
+
+        tracker = Tracker([(x, y, w, h), ...], backend="model")
+        boxes = tracker.start(frame0)          # (T, 4), the given boxes
+        boxes = tracker.update(frame)          # (T, 4) each next frame
+
+    `core` may be an opened driver (its dictionary loaded) instead of a
+    backend name; `params` (default default_track_params) and `dictionary`
+    (default: the embedded one) build it otherwise.
+    """
+
+    def __init__(self, boxes, *, backend="model", params=None, dictionary=None, core=None,
+                 config=TrackerConfig(), scores="core"):
+        boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+        if len(boxes) == 0:
+            raise ValueError("no box to track: give at least one x,y,w,h")
+        if (boxes[:, 2:] < 1).any():
+            raise ValueError(f"a box has a side below 1 pixel: {boxes.tolist()}")
+        if scores not in ("core", "host"):
+            raise ValueError(f"scores = {scores!r}: allowed 'core' or 'host'")
+        self.config, self.scores = config, scores
+        n = config.hypotheses
+        shifts = np.array(HYPOTHESIS_SHIFTS[:n] * len(boxes), np.float64)
+        hypotheses = np.repeat(boxes, n, axis=0)
+        hypotheses[:, :2] += shifts
+        if core is None:
+            params = default_track_params(len(boxes), n) if params is None else params
+            core = open_core(backend, params)
+            if dictionary is None:
+                dictionary = default_dictionary()
+            core.load_dictionary(dictionary)
+        self.core, self.params = core, core.params
+        if scores == "core" and len(hypotheses) > self.params.num_classes:
+            raise ValueError(f"{len(boxes)} targets of {n} hypotheses need a class row each: "
+                             f"the core has num_classes = {self.params.num_classes}")
+        if config.window // 2 > self.params.max_quadrant:
+            raise ValueError(f"window = {config.window} needs max_quadrant >= "
+                             f"{config.window // 2}, the core has {self.params.max_quadrant}")
+        win = config.window
+        # hypothesis k of target t is targets[t * hypotheses + k]
+        self.targets = [TargetState(box.copy(), (win / box[3], win / box[2]))
+                        for box in hypotheses]
+        self.frame_index = -1
+        self.mosaic_shape = None
+        self.requests_per_frame = 0
+        self.process_calls = 0
+        self.classifier_scales = None
+
+    # geometry ---------------------------------------------------------------------------------
+    def _units(self, target):
+        """Grid pixels per pixel of the config's target and background shifts."""
+        return target.scale if self.config.units == "frame" else (1.0, 1.0)
+
+    def _grid_offsets(self, target):
+        """Offsets (dr, dc) of the target crops (25, with multiplicity), the
+        search windows, the reach of the detection and the background grid."""
+        c = self.config
+        sy, sx = self._units(target)
+        d = np.arange(-c.target_shift, c.target_shift + 1)
+        pr, pc = np.round(d * sy).astype(int), np.round(d * sx).astype(int)
+        ry, rx = target.scale if c.search_units == "frame" else (1.0, 1.0)
+        sr, sc = max(1, int(round(c.search * ry))), max(1, int(round(c.search * rx)))
+        reach = (sr + int(np.abs(pr).max()), sc + int(np.abs(pc).max()))
+        v = np.array(c.background_shifts)
+        grid = np.r_[-v[::-1], 0, v]
+        gr = np.unique(np.round(grid * sy).astype(int))
+        gc = np.unique(np.round(grid * sx).astype(int))
+        return (pr, pc), (sr, sc), reach, (gr, gc)
+
+    def _plan(self, frame, target):
+        c = self.config
+        (pr, pc), (sr, sc), (rr, rc), (gr, gc) = self._grid_offsets(target)
+        er, ec = max(rr, int(np.abs(gr).max())), max(rc, int(np.abs(gc).max()))
+        anchor = (c.margin + er, c.margin + ec)
+        shape = (2 * c.margin + 2 * er + c.window, 2 * c.margin + 2 * ec + c.window)
+        half = c.window / 2
+        tile = resample_region(frame, target.centre, target.scale,
+                               (anchor[0] + half, anchor[1] + half), shape)
+        dr, dc = np.meshgrid(np.arange(-rr, rr + 1), np.arange(-rc, rc + 1), indexing="ij")
+        near = np.stack([dr.ravel(), dc.ravel()], 1)
+        br, bc = np.meshgrid(gr, gc, indexing="ij")
+        grid = np.stack([br.ravel(), bc.ravel()], 1)
+        offsets, inverse = np.unique(np.concatenate([near, grid]), axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        search = np.zeros(len(offsets), bool)
+        inside = (np.abs(near[:, 0]) <= sr) & (np.abs(near[:, 1]) <= sc)
+        search[inverse[:len(near)][inside]] = True
+        background = np.zeros(len(offsets), bool)
+        background[inverse[len(near):]] = True
+        # only windows whose centre lies in the frame
+        sy, sx = target.scale
+        cy, cx = target.centre
+        rows, cols = cy + offsets[:, 0] / sy, cx + offsets[:, 1] / sx
+        ok = (rows >= 0) & (rows < frame.shape[0]) & (cols >= 0) & (cols < frame.shape[1])
+        offsets = offsets[ok]
+        # the region cropped to the windows asked for and their margin (a
+        # target near the frame's edge needs less of the core's frame)
+        top = anchor[0] + offsets[:, 0].min() - c.margin
+        left = anchor[1] + offsets[:, 1].min() - c.margin
+        bottom = anchor[0] + offsets[:, 0].max() + c.window + c.margin
+        right = anchor[1] + offsets[:, 1].max() + c.window + c.margin
+        return _Plan(tile[top:bottom, left:right], offsets, search[ok], background[ok],
+                     (anchor[0] - top, anchor[1] - left))
+
+    def _mosaic(self, plans):
+        """Pack the regions in shelves into one frame the core takes."""
+        p = self.params
+        x = y = shelf = width = 0
+        for plan in plans:
+            h, w = plan.tile.shape
+            if w > p.max_width:
+                raise ValueError(f"a target's region of {w} x {h} pixels is wider than the "
+                                 f"core's frame ({p.max_width} = max_width)")
+            if x + w > p.max_width:
+                x, y, shelf = 0, y + shelf, 0
+            plan.at = (y, x)
+            x, shelf, width = x + w, max(shelf, h), max(width, x + w)
+        height = y + shelf
+        if height > p.max_height:
+            n = self.config.hypotheses
+            raise ValueError(f"the {len(plans) // n} targets' {len(plans)} regions ({n} "
+                             f"hypotheses each) need a {width} x {height} frame: the core "
+                             f"takes up to {p.max_width} x {p.max_height} (fewer hypotheses "
+                             f"or targets fit)")
+        mosaic = np.zeros((height, width), np.uint8)
+        for plan in plans:
+            (r, c), (h, w) = plan.at, plan.tile.shape
+            mosaic[r:r + h, c:c + w] = plan.tile
+        return mosaic
+
+    def _requests(self, plan):
+        r = plan.at[0] + plan.anchor[0] + plan.offsets[:, 0]
+        c = plan.at[1] + plan.anchor[1] + plan.offsets[:, 1]
+        s = self.config.window - 1
+        return np.stack([r, c, r + s, c + s], 1).astype(np.int64)
+
+    # classifier --------------------------------------------------------------------------------
+    def _class_matrix(self):
+        """One row per target (zeros until trained) and each row's scale."""
+        p = self.params
+        rows = max(2, len(self.targets))
+        coefs = np.zeros((rows, p.feature_len), np.int64)
+        bias = np.zeros(rows, np.int64)
+        scales = np.ones(rows)
+        c_hi, b_hi = p.coef_range[1], p.bias_range[1]
+        for j, t in enumerate(self.targets):
+            if t.w is None:
+                continue
+            w = t.w / t.std
+            b = t.b - (t.w * t.mean / t.std).sum()
+            peak = np.abs(w).max()
+            scale = c_hi / peak if peak > 0 else 1.0
+            if abs(b) * scale > b_hi:
+                scale = b_hi / abs(b)
+            coefs[j] = np.clip(np.round(w * scale), -c_hi - 1, c_hi)
+            bias[j] = np.clip(np.round(b * scale), -b_hi - 1, b_hi)
+            scales[j] = scale
+        return QuantizedClassifier(coefs, bias, np.arange(rows)), scales
+
+    def _lengths(self, fvs):
+        """Each FV's divisor: its length (L2, at least 1) with normalize, else 1."""
+        if not self.config.normalize:
+            return np.ones(len(fvs))
+        return np.maximum(np.linalg.norm(np.asarray(fvs, np.float64), axis=1), 1.0)
+
+    def _scores(self, j, target, frame, rows):
+        """Window `rows`' decision values w.x + b (x: the FV over its length,
+        standardized): from the core's likelihoods, or on the host (scores="host")."""
+        if self.scores == "host":
+            x = (frame.features(rows) - target.mean) / target.std
+            return x @ target.w + target.b
+        scale = self.classifier_scales[j]
+        value = frame.result.likelihoods[rows, j] / scale
+        if not self.config.normalize:
+            return value
+        # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
+        bias = self.core.classifier.bias[j] / scale
+        return scale_dot_product(value, bias, frame.lengths[rows])
+
+    # one frame ---------------------------------------------------------------------------------
+    def _step(self, frame, first):
+        from threadpoolctl import threadpool_limits
+        with threadpool_limits(1):              # small linear algebra: threads only cost
+            return self._step_one(_grey(frame), first)
+
+    def _step_one(self, frame, first):
+        plans = [self._plan(frame, t) for t in self.targets]
+        mosaic = self._mosaic(plans)
+        rects = [self._requests(plan) for plan in plans]
+        spans = np.cumsum([0] + [len(r) for r in rects])
+        classifier, self.classifier_scales = self._class_matrix()
+        self.core.load_classifier(classifier)
+        result = self.core.process([mosaic], [np.concatenate(rects)])[0]
+        self.process_calls += 1
+        self.mosaic_shape, self.requests_per_frame = mosaic.shape, int(spans[-1])
+        if result.errors.any():
+            bad = int(np.flatnonzero(result.errors)[0])
+            raise RuntimeError(f"the core refused request {bad}: error {result.errors[bad]}")
+        frame = _Frame(result, self._lengths(result.fvs))
+        for j, (target, plan) in enumerate(zip(self.targets, plans)):
+            rows = np.arange(spans[j], spans[j + 1])
+            if first:
+                self._train(target, plan, frame, rows, (0.0, 0.0), first=True)
+                continue
+            found = self._detect(j, target, plan, frame, rows)
+            if found is not None and self._trains_now(j):
+                self._train(target, plan, frame, rows, found, first=False)
+        self._resync()
+        return self.boxes
+
+    def _trains_now(self, j):
+        """Whether class row j trains on this frame: every train_every-th frame,
+        hypothesis k of a target train_stagger * k frames before hypothesis 0."""
+        c = self.config
+        k = j % c.hypotheses
+        return (self.frame_index + k * c.train_stagger) % c.train_every == 0
+
+    def _hypotheses(self):
+        """(T, hypotheses, 4) boxes and each target's median centre (T, 2) (x, y):
+        the median of its hypotheses found on the last frame (a lost one's box
+        stayed where the target was), of all of them when none was found."""
+        n = self.config.hypotheses
+        boxes = np.array([t.box for t in self.targets]).reshape(-1, n, 4)
+        found = ~np.array([t.lost for t in self.targets]).reshape(-1, n)
+        found[~found.any(axis=1)] = True
+        centres = box_centres(boxes)
+        median = np.array([np.median(c[f], axis=0) for c, f in zip(centres, found)])
+        return boxes, median
+
+    def _resync(self):
+        """A hypothesis too far from its target's median centre is moved onto it,
+        its classifier kept (a lost one too: it resumes where the others are)."""
+        n = self.config.hypotheses
+        if n == 1:
+            return
+        boxes, median = self._hypotheses()
+        for t, (hyp, centre) in enumerate(zip(boxes, median)):
+            for k, box in enumerate(hyp):
+                reach = self.config.resync * box[2:].min()
+                if np.hypot(*(box_centres(box) - centre)) > reach:
+                    self.targets[t * n + k].box[:2] = centre - box[2:] / 2
+
+    def _detect(self, j, target, plan, frame, rows):
+        """Move the target to its kept cluster's mean; the offset, or None if lost.
+        A window is a target pixel when its FV's signed distance to the
+        hyperplane, (w.x + b) / |w|, is at least min_score."""
+        c = self.config
+        scores = self._scores(j, target, frame, rows[plan.search])
+        scores = scores / max(np.linalg.norm(target.w), 1e-12)
+        hit = scores >= c.min_score
+        points = plan.offsets[plan.search][hit].astype(np.float64)
+        keep, target.components = cluster_detections(points, (0.0, 0.0),
+                                                     max_components=c.max_components)
+        target.detections = int(keep.sum())
+        if target.detections < c.min_detections:
+            target.lost = True
+            return None
+        target.lost = False
+        dr, dc = points[keep].mean(axis=0)
+        sy, sx = target.scale
+        target.box[0] += dc / sx
+        target.box[1] += dr / sy
+        return dr, dc
+
+    def _train(self, target, plan, frame, rows, at, *, first):
+        """Train on the target crops around the (fractional) grid offset `at`
+        and the background grid windows off them. A crop shifted by (dy, dx)
+        (config units) sits at at + (dy * uy, dx * ux) grid pixels, between four
+        windows: it is their bilinear blend, each window a sample weighted by
+        its share (sub-pixel crops from whole-pixel requests)."""
+        c = self.config
+        sy, sx = self._units(target)
+        d = np.arange(-c.target_shift, c.target_shift + 1, dtype=np.float64)
+        fr, fc = np.meshgrid(at[0] + d * sy, at[1] + d * sx, indexing="ij")
+        fr, fc = fr.ravel(), fc.ravel()
+        r0, c0 = np.floor(fr).astype(int), np.floor(fc).astype(int)
+        ar, ac = fr - r0, fc - c0
+        index = {tuple(o): n for n, o in enumerate(plan.offsets.tolist())}
+        share = {}
+        for a, b, wa, wb in zip(r0, c0, ar, ac):
+            for dr, dc, wt in ((0, 0, (1 - wa) * (1 - wb)), (0, 1, (1 - wa) * wb),
+                               (1, 0, wa * (1 - wb)), (1, 1, wa * wb)):
+                n = index.get((a + dr, b + dc))
+                if n is not None and wt > 1e-6:
+                    share[n] = share.get(n, 0.0) + wt
+        if not share:
+            return
+        pos = np.array(sorted(share))
+        lo_r, hi_r = np.floor(fr.min()), np.ceil(fr.max())
+        lo_c, hi_c = np.floor(fc.min()), np.ceil(fc.max())
+        near = (plan.offsets[:, 0] >= lo_r) & (plan.offsets[:, 0] <= hi_r) & \
+               (plan.offsets[:, 1] >= lo_c) & (plan.offsets[:, 1] <= hi_c)
+        neg = np.flatnonzero(plan.background & ~near)
+        if not len(neg):
+            return
+        x = frame.features(rows[np.r_[pos, neg]])
+        y = np.r_[np.ones(len(pos)), -np.ones(len(neg))]
+        weights = np.r_[[share[n] for n in pos], np.ones(len(neg))]
+        if first or target.w is None:
+            target.mean, target.std = x.mean(axis=0), x.std(axis=0)
+            target.std[target.std == 0] = 1.0
+        xs = (x - target.mean) / target.std
+        current = (xs, y, weights)
+        if first or target.w is None:
+            target.memory = (xs, y, weights)
+            target.recent = []
+        else:
+            sets = [target.memory] if c.keep_first and target.memory is not None else []
+            sets += list(target.recent) + [current]
+            xs, y, weights = (np.concatenate(parts) for parts in zip(*sets))
+        w, b = fit_svm(xs, y, target.w, target.b,
+                       iterations=c.first_iterations if first else c.iterations,
+                       regularization=c.regularization, sample_weight=weights,
+                       balanced=c.class_weight == "balanced")
+        if target.w is not None and hyperplane_projection(w, target.w) < c.min_projection:
+            target.rejected += 1
+            return
+        target.w, target.b = w, b
+        target.trained += 1
+        if not first and c.history:
+            target.recent = (target.recent + [current])[-c.history:]
+
+    # public ------------------------------------------------------------------------------------
+    @property
+    def boxes(self):
+        """(T, 4): each target's box, at its hypotheses' median centre."""
+        if self.config.hypotheses == 1:      # the box itself, not centre - size / 2
+            return np.array([t.box for t in self.targets])
+        boxes, median = self._hypotheses()
+        size = boxes[:, 0, 2:]
+        return np.c_[median - size / 2, size]
+
+    @property
+    def lost(self):
+        """(T,): a target is lost when most of its hypotheses are."""
+        lost = np.array([t.lost for t in self.targets]).reshape(-1, self.config.hypotheses)
+        return lost.mean(axis=1) > 0.5
+
+    def start(self, frame):
+        """Train on the first frame; the boxes as given."""
+        shape = np.shape(frame)[:2]
+        for box in self.boxes:
+            c, r = box_centres(box)
+            if not (0 <= r < shape[0] and 0 <= c < shape[1]):
+                raise ValueError(f"box {box.tolist()} has its centre outside the "
+                                 f"{shape[1]} x {shape[0]} frame")
+        self.frame_index = 0
+        return self._step(frame, first=True)
+
+    def update(self, frame):
+        """Detect and train on the next frame; the new boxes (T, 4)."""
+        if self.frame_index < 0:
+            raise RuntimeError("start() the tracker on the first frame before update()")
+        self.frame_index += 1
+        return self._step(frame, first=False)
+
+
+def box_centres(boxes):
+    """The centres (x, y) of boxes (..., 4) given as x, y, w, h."""
+    boxes = np.asarray(boxes)
+    return boxes[..., :2] + boxes[..., 2:] / 2
+
+
+def _grey(frame):
+    return to_grey(frame)
+
+
+def track_sequence(frames, boxes, *, progress=None, **options):
+    """Track `boxes` (T, 4) given on the first of `frames` (an iterable);
+    returns (boxes (F, T, 4), lost (F, T) bool). `progress(n)` is called after
+    each frame; `options` go to Tracker."""
+    tracker, out, lost = None, [], []
+    for n, frame in enumerate(frames):
+        if tracker is None:
+            tracker = Tracker(boxes, **options)
+            out.append(tracker.start(frame))
+        else:
+            out.append(tracker.update(frame))
+        lost.append(tracker.lost)
+        if progress:
+            progress(n + 1)
+    if tracker is None:
+        raise ValueError("no frame to track")
+    return np.array(out), np.array(lost)

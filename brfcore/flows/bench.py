@@ -1,0 +1,133 @@
+"""Benchmarks of the golden model, each beside a peer measured in the same run."""
+
+import time
+
+import numpy as np
+
+from ..model import (ActivationTable, QuantizedClassifier, default_dictionary, extract_pfv,
+                     extract_pfv_packed)
+from ..model.exactness import disagreement
+from ..model.images import benchmark_frame, training_images
+from ..model.pool import sliding_windows
+from ..model.store import band_schedule, request_cycles
+from ..params import CoreParams
+from ..sim.cases import compare, run_case
+from ..sim.memory_model import MemoryTiming
+from ..sim.system import SystemBench, system_case
+
+
+def _median_ms(fn, repeat):
+    fn()                                                   # warm caches
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times))
+
+
+def bench_model(args):
+    """PFV volume of a real 640x512 frame vs scikit-image's LBP (P=8, R=1)."""
+    from skimage.feature import local_binary_pattern
+    params = CoreParams()
+    dictionary = default_dictionary()
+    frame = benchmark_frame(params.max_height, params.max_width)
+    start = time.perf_counter()
+    table = ActivationTable(dictionary, params)
+    table_ms = 1e3 * (time.perf_counter() - start)
+    pfv_ms = _median_ms(lambda: extract_pfv(frame, dictionary, params, table=table), args.repeat)
+    packed_ms = _median_ms(lambda: extract_pfv_packed(frame, dictionary, params),
+                           max(3, args.repeat // 5))
+    lbp_ms = _median_ms(lambda: local_binary_pattern(frame, 8, 1), args.repeat)
+    return {"frame": f"{frame.shape[1]}x{frame.shape[0]}", "K": params.num_fields,
+            "W": params.patch_size, "repeat": args.repeat,
+            "pfv_ms": round(pfv_ms, 3), "lbp_ms": round(lbp_ms, 3),
+            "ratio": round(pfv_ms / lbp_ms, 4),
+            "packed_ms": round(packed_ms, 3), "packed_ratio": round(packed_ms / lbp_ms, 4),
+            "table_build_ms": round(table_ms, 3)}
+
+
+EXACTNESS_SPARSITY = ((0.0, 4), (0.25, 4), (0.5, 4), (0.75, 4), (1.0, 4), (1.5, 4),
+                      (-0.5, 4), (-1.25, 4))
+
+
+def bench_exactness(args):
+    """Integer PFV vs the real-valued rule, exact and float64, on bundled images."""
+    frames, dictionary = training_images(), default_dictionary()
+    rows = {}
+    for m, f in EXACTNESS_SPARSITY:
+        report = disagreement(frames, dictionary, CoreParams(sparsity=m, sparsity_frac_bits=f))
+        rows[str(m)] = {k: v for k, v in report.items() if k.endswith("_per_million")}
+    return {"images": len(frames), "patches": report["patches"],
+            "bits": report["bits"], "by_sparsity": rows}
+
+
+def bench_band(args):
+    """Cycles of the band store for the detection pattern over a 640 x 512 frame,
+    by R and memory latency (model.store.band_schedule, exact for a wait-free
+    memory), beside the peer: the summer alone, every line already inside."""
+    base = CoreParams()
+    shape = (base.max_height, base.max_width)
+    rects = sliding_windows(shape, args.window, args.step)
+    summer = int(sum(request_cycles(r, base) for r in rects))
+    rows = {}
+    for lines in args.band_lines:
+        p = base.replace(band_lines=lines)
+        for latency in args.latency:
+            done = band_schedule(rects, p, shape, latency=latency, start=0)
+            cycles = int(done[-1])
+            rows[f"R{lines}_lat{latency}"] = {
+                "band_lines": lines, "latency": latency, "cycles": cycles,
+                "stall_cycles": cycles - summer, "ratio_to_summer": round(cycles / summer, 5),
+                "band_m20k": -(-p.band_words * p.num_fields // 20480)}
+    return {"frame": f"{shape[1]}x{shape[0]}", "windows": len(rects),
+            "window": f"{args.window}x{args.window} step {args.step}",
+            "peer_summer_cycles": summer, "mem_burst": base.mem_burst,
+            "mem_pending": base.mem_pending, "configs": rows}
+
+
+def detection_load(shape, count, window=64, step=8):
+    """`count` window x window requests on a `step` grid at five sub-grid offsets
+    (the request load of the paper's five-scale detection), by top row."""
+    h, w = shape
+    rects = []
+    for dr, dc in ((0, 0), (step // 2, step // 2), (0, step // 2), (step // 2, 0),
+                   (step // 4, step // 4)):
+        rects += [[r, c, r + window - 1, c + window - 1]
+                  for r in range(dr, h - window + 1, step)
+                  for c in range(dc, w - window + 1, step)]
+    rects = np.array(rects[:count], np.int64).reshape(-1, 4)
+    return rects[np.argsort(rects[:, 0], kind="stable")]
+
+
+def bench_core(args):
+    """One real frame and its detection requests through the whole emitted core."""
+    params = CoreParams()
+    width, height = args.size
+    frame = benchmark_frame(params.max_height, params.max_width)[:height, :width]
+    rects = detection_load(frame.shape, args.windows, args.window, args.step)
+    rng = np.random.default_rng(0)
+    lo, hi = params.coef_range
+    model = QuantizedClassifier(rng.integers(lo // 8, hi // 8, (params.num_classes,
+                                                              params.feature_len)),
+                                rng.integers(-1000, 1000, params.num_classes),
+                                np.arange(params.num_classes))
+    case = system_case(params, default_dictionary(), model, [frame], [rects])
+    timing = MemoryTiming(latency=args.mem_latency)
+    start = time.perf_counter()
+    result = run_case(case, SystemBench(params, timing=timing), args.simulator)
+    seconds = time.perf_counter() - start
+    mismatches, _ = compare(case, result)
+    video = [c for (port, *_), c in zip(case.config.inputs, result.input_cycles)
+             if port == "video"]
+    last = result.output_cycles["results"][-1]
+    cycles = last - video[0] + 1
+    return {"simulator": args.simulator, "frame": f"{frame.shape[1]}x{frame.shape[0]}",
+            "windows": len(rects), "cycles_per_frame": cycles,
+            "core_mhz_for_50hz": round(cycles * 50 / 1e6, 1),
+            "frame_rate_at_300mhz": round(300e6 / cycles, 2),
+            "frame_delay_cycles": last - video[-1], "mismatches": mismatches,
+            "avalon_violations": result.probes.get("violations"),
+            "mem_latency": args.mem_latency, "simulation_seconds": round(seconds, 1),
+            "paper": "better than 10 Hz for 20,000 windows (summation and classification "
+                     "up to 300 MHz), no frame delay"}

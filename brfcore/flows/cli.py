@@ -1,0 +1,218 @@
+"""The core's own commands: learn, extract, sim, verilog, quartus, registers,
+resources, and the benchmarks of the model and the hardware (bench model,
+exactness, band, core). Hooks for brfcore.cli.
+
+The work is imported when a command runs, not when the parser is built
+(lazy imports: they keep `brfcore --help` and argument errors fast).
+"""
+
+import json
+from pathlib import Path
+
+from ..arguments import SIMULATORS, add_bench, dictionary, emit, size
+from ..params import CoreParams
+
+__all__ = ["add_commands", "add_benches"]
+
+
+def cmd_learn(args):
+    from ..model import learn_dictionary
+    params = CoreParams(patch_size=args.patch_size, num_fields=args.fields)
+    d = learn_dictionary(params, num_patches=args.patches, seed=args.seed)
+    d.save(args.output)
+    print(f"wrote {args.output}: K = {d.num_fields}, W = {d.patch_size}, "
+          f"{d.meta['distinct_patches']} distinct patches of {args.patches}")
+
+
+def cmd_extract(args):
+    import numpy as np
+    from ..model import extract_pfv
+    from ..model.images import load_image
+    params = CoreParams()
+    frame = load_image(args.image)
+    volume = extract_pfv(frame, dictionary(args.dictionary, params), params)
+    np.save(args.output, volume)
+    print(f"wrote {args.output}: PFV volume {volume.shape} uint8 "
+          f"(bit k of pixel (r, c) is bit k%8 of volume[r, c, k//8])")
+
+
+def cmd_sim(args):
+    from . import simulate
+    run = {"distance": simulate.simulate_distance, "extract": simulate.simulate_extract,
+           "pool": simulate.simulate_pool}[args.block]
+    return run(args)
+
+
+def _core(params, args):
+    """The IP core with its build-time contents: the dictionary (default: the
+    embedded one) and an empty class matrix, both reloadable at run time."""
+    from ..hdl.core import Core
+    return Core(params, dictionary=dictionary(args.dictionary, params))
+
+
+def cmd_verilog(args):
+    from ..hdl.distance import PatchDistance
+    from ..hdl.extractor import FeatureExtractor
+    from ..sim.cocotb_run import emit_verilog
+    params = CoreParams(fold=args.fold)
+    name = args.name or f"brfcore_{args.block}"
+    if args.block == "core":
+        dut = _core(params, args)
+    else:
+        block = {"distance": PatchDistance, "extract": FeatureExtractor}[args.block]
+        dut = block(params, dictionary=dictionary(args.dictionary, params))
+    text = emit_verilog(dut, name=name)
+    with open(args.output, "w") as f:
+        f.write(text)
+    print(f"wrote {args.output}: module {name}")
+
+
+def cmd_quartus(args):
+    """The core's Quartus project tree, Platform Designer component and memory images."""
+    from .quartus import write_core_project
+    params = CoreParams(fold=args.fold)
+    out, images, _ = write_core_project(
+        _core(params, args), args.output, dictionary=dictionary(args.dictionary, params),
+        pixel_mhz=args.pixel_mhz, core_mhz=args.core_mhz)
+    print(f"wrote {out}: brfcore_core.qsf/.sdc/.v, build scripts, brfcore_core_hw.tcl, "
+          f"{len(images)} memory images in mem/ (the dictionary, and an empty class "
+          f"matrix of {params.num_classes} rows: load the classifier at run time)")
+
+
+def cmd_registers(args):
+    from ..registers import render_c_header, render_markdown
+    params = CoreParams()
+    text = render_markdown(params) if args.format == "markdown" else render_c_header(params)
+    with open(args.output, "w") as f:
+        f.write(text)
+    print(f"wrote {args.output}")
+
+
+def cmd_resources(args):
+    from . import resources
+    make = {"extract": resources.resources_extract, "pool": resources.resources_pool,
+            "classify": resources.resources_classify, "core": resources.resources_core}[args.what]
+    doc = make()
+    if args.report:
+        out = Path(args.report)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "resources.json").write_text(json.dumps(doc, indent=2) + "\n")
+        if args.what == "core":
+            (out / "resources.md").write_text(resources.resources_markdown(doc))
+    emit(doc, args.json)
+
+
+def _bench(name):
+    def run(args):
+        from . import bench
+        return getattr(bench, name)(args)
+    return run
+
+
+def add_commands(sub):
+    p = sub.add_parser("learn", help="learn a dictionary of binary receptive fields")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--patches", type=int, default=1_000_000)
+    p.add_argument("--fields", type=int, default=100, help="K")
+    p.add_argument("--patch-size", type=int, default=4, help="W")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=cmd_learn)
+
+    p = sub.add_parser("extract", help="PFV volume of an image (golden model) to .npy")
+    p.add_argument("image", help="an image file or a bundled image name (camera, ...)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one)")
+    p.set_defaults(run=cmd_extract)
+
+    p = sub.add_parser("sim", help="run a hardware block in simulation against the model")
+    p.add_argument("block", choices=["distance", "extract", "pool"])
+    p.add_argument("--fold", type=int, default=None,
+                   help="distance, extract: distance units (1..K, default K: a pixel per "
+                        "clock)")
+    p.add_argument("--requests", type=int, default=200, help="pool: random rectangles")
+    p.add_argument("--window", type=int, default=64, help="pool: detection window side")
+    p.add_argument("--step", type=int, default=8, help="pool: detection window step")
+    p.add_argument("--windows", type=int, default=None,
+                   help="pool: keep only the first N detection windows")
+    p.add_argument("--store", choices=["band", "frame"], default="band",
+                   help="pool: PFVs through external memory and an R-line band (the paper's), "
+                        "or a whole frame in internal memory")
+    p.add_argument("--band-lines", type=int, default=None, help="pool: R (default 64)")
+    p.add_argument("--sum-lanes", type=int, default=CoreParams.sum_lanes,
+                   help=f"pool: pixels summed per cycle (default {CoreParams.sum_lanes}; "
+                        f"the paper 2)")
+    p.add_argument("--unsorted", action="store_true",
+                   help="pool: keep the requests in their random order (default: by top row)")
+    p.add_argument("--mem-latency", type=int, default=20, help="pool: memory read latency")
+    p.add_argument("--mem-wait", type=int, default=0, help="pool: waitrequest chance /256")
+    p.add_argument("--mem-spread", type=int, default=0,
+                   help="pool: extra random read latency 0..N (N = 2^n - 1)")
+    p.add_argument("--simulator", choices=SIMULATORS, default="amaranth")
+    p.add_argument("--image", default="camera")
+    p.add_argument("--size", type=size, default=(32, 16),
+                   help="WIDTHxHEIGHT centre crop (resampled up if the image is smaller)")
+    p.add_argument("--idle", type=float, default=0.0)
+    p.add_argument("--backpressure", type=float, default=0.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dictionary")
+    p.add_argument("--waves", metavar="PATH",
+                   help="write the trace there (VCD; FST from Icarus)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_sim)
+
+    p = sub.add_parser("verilog", help="emit a block's Verilog (core: the IP core)")
+    p.add_argument("block", choices=["core", "distance", "extract"])
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--name", help="module name (default brfcore_BLOCK)")
+    p.add_argument("--fold", type=int, default=None,
+                   help="distance units (1..K, default K: a pixel per clock)")
+    p.add_argument("--dictionary")
+    p.set_defaults(run=cmd_verilog)
+
+    p = sub.add_parser("quartus", help="Quartus project tree of the core (no Quartus needed)")
+    p.add_argument("-o", "--output", default="build/quartus")
+    p.add_argument("--pixel-mhz", type=float, default=20.0)
+    p.add_argument("--core-mhz", type=float, default=300.0)
+    p.add_argument("--fold", type=int, default=None,
+                   help="distance units (1..K, default K: a pixel per clock)")
+    p.add_argument("--dictionary")
+    p.set_defaults(run=cmd_quartus)
+
+    p = sub.add_parser("registers", help="the register map as Markdown or a C header")
+    p.add_argument("format", choices=["markdown", "c-header"])
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(run=cmd_registers)
+
+    p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
+    p.add_argument("what", choices=["extract", "pool", "classify", "core"])
+    p.add_argument("--report", metavar="DIR",
+                   help="also write DIR/resources.json (and, for core, resources.md)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_resources)
+
+
+def _windows(b):
+    b.add_argument("--window", type=int, default=64, help="detection window side")
+    b.add_argument("--step", type=int, default=8, help="detection window step")
+
+
+def add_benches(benches):
+    b = add_bench(benches, "model", "PFV volume of a 640x512 frame vs scikit-image LBP",
+                  _bench("bench_model"))
+    b.add_argument("--repeat", type=int, default=15)
+    add_bench(benches, "exactness", "integer PFV vs the real-valued rule, bits per million",
+              _bench("bench_exactness"))
+    b = add_bench(benches, "band", "band store cycles by R and memory latency",
+                  _bench("bench_band"))
+    b.add_argument("--band-lines", type=int, nargs="+", default=[64, 72, 80, 128],
+                   help="R values to compare")
+    b.add_argument("--latency", type=int, nargs="+", default=[20, 100],
+                   help="memory read latencies (cycles)")
+    _windows(b)
+    b = add_bench(benches, "core", "the emitted core on a real frame with detection windows",
+                  _bench("bench_core"))
+    b.add_argument("--simulator", choices=SIMULATORS, default="verilator")
+    b.add_argument("--windows", type=int, default=20000, help="detection requests")
+    b.add_argument("--size", type=size, default=(640, 512), help="frame WIDTHxHEIGHT")
+    b.add_argument("--mem-latency", type=int, default=20, help="memory read latency")
+    _windows(b)

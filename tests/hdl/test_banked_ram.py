@@ -1,0 +1,64 @@
+# amaranth: UnusedElaboratable=no
+# (Amaranth's linter directive: the tests of refused arguments leave half-made blocks)
+"""BankedRam: `lanes` neighbouring words a cycle from one copy, as one wide memory would."""
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from brfcore.hdl.banked_ram import BankedRam
+
+
+def _run(depth, width, lanes, cycles, seed, init=None):
+    """Random writes and reads of random length; [(expected, got)] of every word read,
+    a word by its lane, and the masks [(expected, got)]."""
+    rng = np.random.default_rng(seed)
+    dut = BankedRam(depth, width, lanes, init=init)
+    contents = list(init or []) + [0] * (depth - len(init or []))
+    words, masks = [], []
+
+    async def bench(ctx):
+        for _ in range(cycles):
+            write = rng.random() < 0.5
+            waddr, wdata = int(rng.integers(depth)), int(rng.integers(1 << width))
+            addr = int(rng.integers(depth))
+            count = int(rng.integers(0, min(lanes, depth - addr) + 1))
+            ctx.set(dut.wr.en, write)
+            ctx.set(dut.wr.addr, waddr)
+            ctx.set(dut.wr.data, wdata)
+            ctx.set(dut.rd.addr, addr)
+            ctx.set(dut.rd.count, count)
+            expected = {(a % lanes): contents[a] for a in range(addr, addr + count)}
+            await ctx.tick()
+            if write:
+                contents[waddr] = wdata
+            mask = ctx.get(dut.rd.mask)
+            masks.append((sum(1 << lane for lane in expected), mask))
+            for lane, want in expected.items():
+                words.append((want, ctx.get(dut.rd.data[lane])))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    return words, masks
+
+
+@pytest.mark.parametrize("depth, lanes", [(1, 1), (5, 1), (7, 2), (16, 4), (37, 16), (20, 64)])
+def test_reads_match_one_memory(depth, lanes):
+    words, masks = _run(depth, 12, lanes, 300, seed=depth + lanes)
+    assert len(words) > 100
+    assert [w for w, _ in words] == [g for _, g in words]
+    assert [w for w, _ in masks] == [g for _, g in masks]
+
+
+def test_init_is_spread_over_the_banks():
+    init = list(range(100, 123))
+    words, _ = _run(23, 8, 4, 300, seed=3, init=init)
+    assert [w for w, _ in words] == [g for _, g in words]
+
+
+@pytest.mark.parametrize("depth, width, lanes", [(0, 8, 2), (8, 0, 2), (8, 8, 3), (8, 8, 128)])
+def test_illegal_shapes_raise(depth, width, lanes):
+    with pytest.raises(ValueError, match="lanes a power of two 1..64"):
+        BankedRam(depth, width, lanes)

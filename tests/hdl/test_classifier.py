@@ -1,0 +1,285 @@
+# amaranth: UnusedElaboratable=no
+# (Amaranth's linter directive: the tests of refused arguments leave half-made blocks)
+"""The classification block in hardware, bit-exact against QuantizedClassifier."""
+
+import numpy as np
+import pytest
+from amaranth.hdl import unsigned
+
+from brfcore import CoreParams
+from brfcore.hdl.classifier import (Classifier, ClassLoadKind, class_in_layout,
+                                    class_load_layout, class_out_layout)
+from brfcore.model import QuantizedClassifier, train_classifier
+from brfcore.sim.cases import Case, run_case
+from brfcore.sim.engine import BenchConfig
+
+from helpers import assert_matches
+
+TAG = unsigned(8)
+
+
+def classifier_case(params, program, *, model=None, tag=TAG, idle=0.0, backpressure=0.0,
+                    seed=0):
+    """A program through the Classifier; the expected result of each FV from
+    QuantizedClassifier on the class matrix loaded before it.
+
+    `model`: what the block holds after reset (None: zeros, all J rows in use).
+    `program` items: a FV (array of G), ("fv", fv, want_fv), a QuantizedClassifier
+    (written whole: its coefficients, biases and row count), or a raw write
+    ("load", ClassLoadKind, row, index, value), ignored where the block ignores it.
+    """
+    j_max, g = params.num_classes, params.feature_len
+    coefs = np.zeros((j_max, g), np.int64)
+    bias = np.zeros(j_max, np.int64)
+    rows = j_max
+    if model is not None:
+        rows = len(model.bias)
+        coefs[:rows], bias[:rows] = model.coefs, model.bias
+    i_layout, o_layout = class_in_layout(params, tag), class_out_layout(params, tag)
+    l_layout = class_load_layout(params)
+
+    def load(kind, row, index, value):
+        nonlocal rows
+        word = l_layout.const({"kind": kind, "row": row, "index": index,
+                               "value": value}).as_value().value
+        if kind == ClassLoadKind.COEF and row < j_max and index < g:
+            coefs[row, index] = value
+        elif kind == ClassLoadKind.BIAS and row < j_max:
+            bias[row] = value
+        elif kind == ClassLoadKind.ROWS and 1 <= value <= j_max:
+            rows = value
+        return ("load", word)
+
+    inputs, expected, results = [], [], []
+    for item in program:
+        if isinstance(item, QuantizedClassifier):
+            item.check(params)
+            for j, row in enumerate(item.coefs):
+                inputs += [load(ClassLoadKind.COEF, j, k, int(c)) for k, c in enumerate(row)]
+                inputs.append(load(ClassLoadKind.BIAS, j, 0, int(item.bias[j])))
+            inputs.append(load(ClassLoadKind.ROWS, 0, 0, len(item.bias)))
+            continue
+        if isinstance(item, tuple) and item[0] == "load":
+            inputs.append(load(*item[1:]))
+            continue
+        fv, want = (item[1], item[2]) if isinstance(item, tuple) else (item, len(expected) % 2)
+        fv = [int(x) for x in fv]
+        n = len(expected)
+        golden = QuantizedClassifier(coefs[:rows].copy(), bias[:rows].copy(), np.arange(rows))
+        cl = golden.likelihoods([fv])[0]
+        label = int(golden.labels([fv])[0])
+        results.append((np.concatenate([cl, np.zeros(j_max - rows, np.int64)]), label))
+        inputs.append(("i", i_layout.const({"fv": fv, "want_fv": want, "tag": n % 256})
+                       .as_value().value))
+        expected.append(o_layout.const({
+            "likelihoods": [int(x) for x in results[-1][0]], "label": label, "fv": fv,
+            "want_fv": want, "tag": n % 256}).as_value().value)
+    config = BenchConfig(inputs=inputs, outputs={"o": len(expected)}, idle=idle,
+                         backpressure=backpressure, seed=seed,
+                         max_cycles=20 * (len(inputs) * (j_max * g + 8) + 100))
+    case = Case(config, {"o": expected}, {"o": lambda w: _describe(o_layout, w)})
+    case.results = results
+    return case
+
+
+def _describe(layout, word):
+    from amaranth.lib import data
+    v = data.Const(layout, word)
+    return {"likelihoods": [v.likelihoods[j] for j in range(len(v.likelihoods))],
+            "label": v.label, "want_fv": v.want_fv, "tag": v.tag}
+
+
+def _random_model(params, rows, rng, *, bias_span=None):
+    lo, hi = params.coef_range
+    b_lo, b_hi = params.bias_range if bias_span is None else (-bias_span, bias_span)
+    return QuantizedClassifier(rng.integers(lo, hi + 1, (rows, params.feature_len)),
+                               rng.integers(b_lo, b_hi + 1, rows), np.arange(rows))
+
+
+def _fvs(params, rng, n):
+    fvs = rng.integers(0, params.fv_max + 1, (n, params.feature_len))
+    fvs[0], fvs[1] = 0, params.fv_max                   # all zero, all at fv_max
+    return list(fvs)
+
+
+def _run(params, program, *, model=None, **kwargs):
+    case = classifier_case(params, program, model=model, **kwargs)
+    dut = Classifier(params, tag=TAG, model=model)
+    result = run_case(case, dut, "amaranth")
+    assert_matches(case, result)
+    return case, dut, result
+
+
+def _extreme(params, coef, bias, rows):
+    g = params.feature_len
+    return QuantizedClassifier(np.full((rows, g), coef), np.full(rows, bias), np.arange(rows))
+
+
+def _ties(params, rng):
+    """Rows 1 and 3 equal and ahead of the others; rows 0 and 2 equal."""
+    lo, hi = params.coef_range
+    g = params.feature_len
+    coefs = np.zeros((4, g), np.int64)
+    coefs[0] = coefs[2] = rng.integers(lo, 0, g)
+    coefs[1] = coefs[3] = rng.integers(1, hi + 1, g)
+    return QuantizedClassifier(coefs, np.array([5, 9, 5, 9]), np.arange(4))
+
+
+def test_bit_exact_under_idle_and_backpressure():
+    """Random, zero and full FVs; extreme matrices at both ends of the
+    likelihood range; exact ties between rows; rows in use changing."""
+    p = CoreParams(num_fields=5, num_classes=5, macs=6)
+    rng = np.random.default_rng(1)
+    c_lo, c_hi = p.coef_range
+    b_lo, b_hi = p.bias_range
+    fv_max, zero = np.full(p.feature_len, p.fv_max), np.zeros(p.feature_len, int)
+    program = _fvs(p, rng, 12)
+    program += [_extreme(p, c_lo, b_lo, 5), fv_max, zero]
+    program += [_extreme(p, c_hi, b_hi, 5), fv_max, zero]
+    program += [_ties(p, rng), zero, fv_max] + _fvs(p, rng, 6)
+    program += [_random_model(p, 2, rng)] + _fvs(p, rng, 6)
+    case, dut, result = _run(p, program, model=_random_model(p, 5, rng),
+                             idle=0.3, backpressure=0.4, seed=3)
+    cls = [cl for cl, _ in case.results]
+    low, high = min(int(c.min()) for c in cls), max(int(c.max()) for c in cls)
+    assert low == b_lo + c_lo * p.feature_len * p.fv_max
+    assert high == b_hi + c_hi * p.feature_len * p.fv_max
+    assert low < -(1 << (p.likelihood_bits - 2)) or high >= 1 << (p.likelihood_bits - 2)
+    tie_labels = [label for _, label in case.results[16:18]]
+    assert tie_labels == [1, 1]                         # zero FV: bias tie; full FV: rows 1, 3
+
+
+def test_default_params_extremes():
+    """The paper's configuration (J = 10, G = 400, 20 MACs) at the ends of the
+    likelihood range, built with the matrix as its initial contents."""
+    p = CoreParams()
+    c_lo, _ = p.coef_range
+    b_lo, _ = p.bias_range
+    model = _extreme(p, c_lo, b_lo, 10)
+    fv_max = np.full(p.feature_len, p.fv_max)
+    case, dut, result = _run(p, [fv_max, np.zeros(p.feature_len, int)], model=model,
+                             backpressure=0.3, seed=1)
+    assert (p.macs, p.mac_groups, dut.cycles_per_fv) == (20, 20, 204)
+    assert int(case.results[0][0].min()) == b_lo + c_lo * 400 * p.fv_max
+    assert -(1 << p.likelihood_bits - 1) <= b_lo + c_lo * 400 * p.fv_max < \
+        -(1 << p.likelihood_bits - 2)
+
+
+@pytest.mark.parametrize("k, j, macs, rows", [
+    (1, 1, 1, 1), (1, 2, 4, 2), (2, 2, 3, 2), (2, 4, 1, 3), (3, 3, 12, 3), (3, 5, 5, 4),
+    (4, 3, 7, 3), (4, 10, 16, 2)])
+def test_parameter_sweep(k, j, macs, rows):
+    """macs = 1, macs not dividing G, macs = G, J = 1, J = 2, fewer rows than J."""
+    p = CoreParams(num_fields=k, num_classes=j, fv_bits=6, coef_bits=6 + k, bias_bits=12,
+                   macs=macs)
+    rng = np.random.default_rng(100 * k + 10 * j + macs)
+    program = _fvs(p, rng, 6) + [_random_model(p, max(1, rows - 1), rng)] + _fvs(p, rng, 4)
+    _run(p, program, model=_random_model(p, rows, rng), idle=0.3,
+         backpressure=0.3, seed=k + j)
+
+
+def test_reload_between_fvs():
+    """Whole and single-element reloads; the FVs after a load use it, those
+    before it do not; writes out of range are ignored."""
+    p = CoreParams(num_fields=3, num_classes=3, macs=5)
+    rng = np.random.default_rng(5)
+    fvs = _fvs(p, rng, 3)
+    program = list(fvs) + [_random_model(p, 3, rng)] + list(fvs) + [
+        ("load", ClassLoadKind.COEF, 1, 11, -7), ("load", ClassLoadKind.BIAS, 2, 0, 123456),
+        ("load", ClassLoadKind.COEF, 3, 0, 99),           # row >= J: ignored
+        ("load", ClassLoadKind.BIAS, 3, 0, 99),
+        ("load", ClassLoadKind.ROWS, 0, 0, 0), ("load", ClassLoadKind.ROWS, 0, 0, 4),
+    ] + list(fvs) + [("load", ClassLoadKind.ROWS, 0, 0, 2)] + list(fvs) + [
+        ("load", ClassLoadKind.ROWS, 0, 0, 3)] + list(fvs)
+    case, _, _ = _run(p, program, model=_random_model(p, 3, rng), idle=0.2,
+                      backpressure=0.5, seed=9)
+    first, second, third = (case.results[n][0] for n in (0, 3, 6))
+    assert (first != second).any() and (second != third).any()   # the loads took effect
+
+
+def test_reload_ignores_index_past_g():
+    p = CoreParams(num_fields=3, num_classes=2, macs=4)   # G = 12: index 12..15 exists
+    rng = np.random.default_rng(6)
+    fvs = _fvs(p, rng, 3)
+    program = fvs + [("load", ClassLoadKind.COEF, 0, 12, 5),
+                     ("load", ClassLoadKind.COEF, 0, 15, -5)] + fvs
+    _run(p, program, model=_random_model(p, 2, rng))
+
+
+@pytest.mark.parametrize("classes", [2, 3])
+def test_trained_classifier_loaded_at_run_time(classes):
+    """train_classifier on synthetic blobs, quantized, written through `load`
+    into a block reset to zeros: the labels of QuantizedClassifier exactly."""
+    p = CoreParams(num_fields=4, num_classes=4, macs=5)
+    rng = np.random.default_rng(classes)
+    centres = rng.integers(0, 300, (classes, p.feature_len))
+    labels = rng.integers(0, classes, 200)
+    fvs = np.clip(centres[labels] + rng.integers(-120, 120, (200, p.feature_len)), 0,
+                  p.fv_max)
+    q = train_classifier(fvs, labels, p).quantized
+    assert len(q.bias) == max(2, classes)
+    test = fvs[:24]
+    case, _, result = _run(p, [q] + list(test), idle=0.2, backpressure=0.2,
+                           seed=classes)
+    o_layout = class_out_layout(p, TAG)
+    from amaranth.lib import data
+    got = [data.Const(o_layout, w).label for w in result.outputs["o"]]
+    assert got == q.labels(test).tolist()
+    assert len(set(got)) > 1
+
+
+@pytest.mark.parametrize("k, j, macs, rows", [(5, 10, None, 10), (5, 10, 20, 2), (3, 4, 12, 4),
+                                              (3, 4, 1, 3), (2, 1, 3, 1), (2, 2, None, 2)])
+def test_cycle_model(k, j, macs, rows):
+    """FVs back to back, output always ready: one FV every R * N + 4 cycles."""
+    p = CoreParams(num_fields=k, num_classes=j, macs=macs)
+    rng = np.random.default_rng(k * j)
+    n = 6
+    case, dut, result = _run(p, _fvs(p, rng, n), model=_random_model(p, rows, rng))
+    assert p.macs == (min(20, 4 * k) if macs is None else macs)     # default: 20, at most G
+    per = dut.cycles_per_fv
+    assert per == rows * -(-4 * k // p.macs) + 4
+    assert result.input_cycles == [f * per for f in range(n)]
+    assert result.output_cycles["o"] == [f * per + dut.latency for f in range(n)]
+    assert result.cycles == dut.expected_cycles(n)
+
+
+@pytest.mark.parametrize("loads", [1, 2, 5])
+def test_load_timing(loads):
+    """A load waits while a FV is read (R * N cycles after it is taken), loads
+    follow each other every two cycles, the next FV waits for the output and
+    for the two cycles that write the last load."""
+    p = CoreParams(num_fields=2, num_classes=3, macs=3)
+    rng = np.random.default_rng(loads)
+    fvs = _fvs(p, rng, 2)
+    writes = [("load", ClassLoadKind.BIAS, w % 3, 0, 1000 + w) for w in range(loads)]
+    case, dut, result = _run(p, [fvs[0]] + writes + [fvs[1]], model=_random_model(p, 3, rng))
+    reads = 3 * p.mac_groups
+    assert result.input_cycles == [0] + [reads + 1 + 2 * w for w in range(loads)] + [
+        max(reads + 2 * loads + 2, dut.cycles_per_fv)]
+
+
+def test_icarus():
+    """The emitted Verilog on Icarus, same cycles as Amaranth's simulator."""
+    p = CoreParams(num_fields=2, num_classes=3, macs=3)
+    rng = np.random.default_rng(2)
+    model = _random_model(p, 3, rng)
+    program = _fvs(p, rng, 5) + [_random_model(p, 2, rng)] + _fvs(p, rng, 4)
+    case = classifier_case(p, program, model=model, idle=0.3, backpressure=0.3, seed=4)
+    amaranth = run_case(case, Classifier(p, tag=TAG, model=model), "amaranth")
+    icarus = run_case(case, Classifier(p, tag=TAG, model=model), "icarus")
+    assert_matches(case, icarus)
+    assert icarus.output_cycles == amaranth.output_cycles
+    assert icarus.input_cycles == amaranth.input_cycles
+
+
+def test_bad_models_rejected():
+    p = CoreParams(num_fields=5)
+    with pytest.raises(ValueError, match=r"class matrix must be \(J, 20\)"):
+        Classifier(p, model=QuantizedClassifier(np.zeros((2, 8), int), np.zeros(2, int),
+                                                np.arange(2)))
+    with pytest.raises(ValueError, match=r"class matrix has 11 rows: allowed 1..10"):
+        Classifier(p, model=QuantizedClassifier(np.zeros((11, 20), int), np.zeros(11, int),
+                                                np.arange(11)))
+    with pytest.raises(TypeError, match="model must be a QuantizedClassifier"):
+        Classifier(p, model=np.zeros((2, 20)))
