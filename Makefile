@@ -6,7 +6,7 @@ RUN    := PATH="$(abspath $(BIN)):$$PATH" $(BIN)
 JOBS   ?= 2
 DATA   ?=
 
-.PHONY: help test test-full demo bench verilog quartus firmware resources registers clean
+.PHONY: help test test-full demo bench verilog quartus firmware resources timing registers clean
 
 help:
 	@echo "make demo       the main job on the embedded defaults (report in build/demo)"
@@ -18,6 +18,8 @@ help:
 	@echo "make quartus    Quartus project tree of the core in build/quartus (no Quartus needed)"
 	@echo "make firmware   the C driver (firmware/) built for the default core, build/firmware"
 	@echo "make resources  yosys resource estimates of the core, build/reports/resources.{json,md}"
+	@echo "make timing     routed Fmax of every block and the core on an ECP5-85 (nextpnr),"
+	@echo "                build/reports/timing.{json,md}"
 	@echo "make registers  regenerate docs/registers.md and include/brfcore_regs.h"
 	@echo "make clean      remove build/"
 
@@ -65,6 +67,9 @@ firmware:
 resources: $(READY)
 	$(RUN)/brfcore resources core --report build/reports --json > /dev/null
 	cat build/reports/resources.md
+
+timing: $(READY)
+	$(RUN)/brfcore timing all --report build/reports
 
 registers: $(READY)
 	$(RUN)/brfcore registers markdown -o docs/registers.md

@@ -102,6 +102,30 @@ def cmd_resources(args):
     emit(doc, args.json)
 
 
+def cmd_timing(args):
+    import sys
+    from .timing import timing_markdown, timing_report
+    names = None if "all" in args.blocks else args.blocks
+    doc = timing_report(names, workdir=args.workdir,
+                        log=lambda text: print(text, file=sys.stderr, flush=True))
+    if args.report:
+        out = Path(args.report)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_atomically(out / "timing.json", json.dumps(doc, indent=2) + "\n")
+        _write_atomically(out / "timing.md", timing_markdown(doc))
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(timing_markdown(doc), end="")
+
+
+def _write_atomically(path, text):
+    """`text` to `path` through a temporary name in the same folder."""
+    part = path.with_name(path.name + ".part")
+    part.write_text(text)
+    part.replace(path)
+
+
 def _bench(name):
     def run(args):
         from . import bench
@@ -182,6 +206,17 @@ def add_commands(sub):
     p.add_argument("format", choices=["markdown", "c-header"])
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(run=cmd_registers)
+
+    from .timing import BLOCKS
+    p = sub.add_parser("timing", help="routed Fmax of blocks and the core (ECP5-85, nextpnr)")
+    p.add_argument("blocks", nargs="+", choices=BLOCKS + ("all",), metavar="BLOCK",
+                   help=f"{', '.join(BLOCKS)} or all")
+    p.add_argument("--report", metavar="DIR",
+                   help="also write DIR/timing.json and DIR/timing.md")
+    p.add_argument("--workdir", default="build/timing",
+                   help="where the runs and their cache go")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_timing)
 
     p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
     p.add_argument("what", choices=["extract", "pool", "classify", "core"])
