@@ -32,18 +32,12 @@ from amaranth.lib.wiring import In, Out
 
 from .avalon import AvalonArbiter, avalon_master_signature
 from .band import PfvBand
-from .layouts import pixel_tag_layout
+from .layouts import group_tag_layout, pfv_layout, pixel_tag_layout, request_layout, result_layout
 from .pfv_writer import PfvWriter, frame_state_signature
-from .requests import RequestChecker, request_layout
-from .summation import QuadrantSummer, result_layout
-from .threshold import pfv_layout
+from .requests import RequestChecker
+from .summation import QuadrantSummer
 
-__all__ = ["BandPooler", "group_tag_layout"]
-
-
-def group_tag_layout(tag=unsigned(0)):
-    """The tag of a band request: the user's tag and the end-of-group flag."""
-    return data.StructLayout({"tag": tag, "last": unsigned(1)})
+__all__ = ["BandPooler"]
 
 
 class BandPooler(wiring.Component):

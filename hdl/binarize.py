@@ -6,22 +6,13 @@ Two registered stages (sum, compare): latency 2 cycles, one patch per cycle.
 """
 
 from amaranth.hdl import Cat, Module, Signal, unsigned
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arith import tree_sum
-from .layouts import patch_layout
+from .layouts import code_layout, patch_in_layout
 
-__all__ = ["PatchBinarizer", "patch_in_layout", "code_layout"]
-
-
-def patch_in_layout(params, tag=unsigned(0)):
-    return data.StructLayout({"patch": patch_layout(params), "tag": tag})
-
-
-def code_layout(params, tag=unsigned(0)):
-    """A binary patch PB (bit t for pixel t) and its tag."""
-    return data.StructLayout({"code": unsigned(params.patch_bits), "tag": tag})
+__all__ = ["PatchBinarizer"]
 
 
 class PatchBinarizer(wiring.Component):

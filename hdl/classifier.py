@@ -36,63 +36,17 @@ Legal: every CoreParams. Products are exact (coef_bits + fv_bits bits), the
 sums wrap in likelihood_bits, which holds every CL_j, so the result is exact.
 """
 
-from amaranth.hdl import Cat, Const, Module, Mux, Shape, Signal, signed, unsigned
-from amaranth.lib import data, enum, memory, stream, wiring
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arith import tree_sum
+from .layouts import (ClassLoadKind, class_in_layout, class_load_layout, class_out_layout,
+                      coef_word_layout)
 
-__all__ = ["Classifier", "ClassLoadKind", "class_in_layout", "class_out_layout",
-           "class_load_layout", "coef_word_layout", "class_matrix_init", "fv_layout"]
+__all__ = ["Classifier", "class_matrix_init"]
 
 PIPELINE = 4            # cycles of a FV beyond its R * N reads
-
-
-class ClassLoadKind(enum.Enum, shape=2):
-    """What a `load` writes."""
-    COEF = 0    # C[row, index] = value
-    BIAS = 1    # b[row] = value
-    ROWS = 2    # R = value, the rows in use (1..J)
-
-
-def fv_layout(params):
-    """A feature vector: G = 4K unsigned fv_bits elements, element g = FV_g."""
-    return data.ArrayLayout(unsigned(params.fv_bits), params.feature_len)
-
-
-def class_in_layout(params, tag=unsigned(0)):
-    """A FV to classify; `want_fv` and `tag` come back with its result."""
-    return data.StructLayout({"fv": fv_layout(params), "want_fv": unsigned(1), "tag": tag})
-
-
-def class_out_layout(params, tag=unsigned(0)):
-    """The result of one FV: CL_0..CL_{J-1} (0 for the rows not in use), the
-    label, and the FV, its `want_fv` and its tag as they were given."""
-    return data.StructLayout({
-        "likelihoods": data.ArrayLayout(signed(params.likelihood_bits), params.num_classes),
-        "label": unsigned(params.label_bits),
-        "fv": fv_layout(params),
-        "want_fv": unsigned(1),
-        "tag": tag,
-    })
-
-
-def class_load_layout(params):
-    """One class matrix write (see ClassLoadKind); `value` is two's complement:
-    a coefficient keeps its low coef_bits bits, a bias its low bias_bits."""
-    return data.StructLayout({
-        "kind": ClassLoadKind,
-        "row": unsigned(params.label_bits),
-        "index": Shape.cast(range(params.feature_len)),
-        "value": signed(max(params.coef_bits, params.bias_bits, Shape.cast(
-            range(params.num_classes + 1)).width + 1)),
-    })
-
-
-def coef_word_layout(params):
-    """A word of the coefficient RAM: `macs` signed coef_bits lanes, lane u
-    (the low bits first) for element n*macs + u of the row's group n."""
-    return data.ArrayLayout(signed(params.coef_bits), params.macs)
 
 
 def class_matrix_init(params, model=None):

@@ -25,30 +25,21 @@ pixel_bits >= 4 (the Avalon-ST Video type nibble).
 """
 
 from amaranth.hdl import (ClockDomain, ClockSignal, Module, Mux, ResetInserter, ResetSignal,
-                          Signal, unsigned)
-from amaranth.lib import data, stream, wiring
+                          Signal)
+from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..registers import RegisterMap
 from .avalon import AvalonResetGuard, avalon_master_signature
 from .classifier import class_matrix_init
-from .csr import TAG, ControlStatus, avalon_mm_signature
+from .csr import ControlStatus, avalon_mm_signature
 from .distance import dictionary_init
 from .extractor import FeatureExtractor
-from .region_classifier import RegionClassifier, region_request_layout, region_result_layout
+from .region_classifier import RegionClassifier
 from .video_input import VideoInput, avalon_st_video_signature
+from .layouts import core_request_layout, core_result_layout, source_tag_layout
 
-__all__ = ["Core", "core_request_layout", "core_result_layout"]
-
-_SOURCE = data.StructLayout({"tag": TAG, "cpu": unsigned(1)})   # where a request came from
-
-
-def core_request_layout(params):
-    return region_request_layout(params, TAG, "band")
-
-
-def core_result_layout(params):
-    return region_result_layout(params, TAG, "band")
+__all__ = ["Core"]
 
 
 class Core(wiring.Component):
@@ -96,7 +87,7 @@ class Core(wiring.Component):
         m.d.comb += [ClockSignal("config").eq(ClockSignal()),
                      ResetSignal("config").eq(ResetSignal())]
         extract = FeatureExtractor(p, dictionary=self._dictionary, config_domain="config")
-        regions = RegionClassifier(p, tag=_SOURCE, model=self._model, store="band",
+        regions = RegionClassifier(p, tag=source_tag_layout(), model=self._model, store="band",
                                    config_domain="config")
         datapath = ResetInserter({"sync": csr.control.soft_reset})
         m.submodules.extract = datapath(extract)

@@ -43,21 +43,16 @@ Legal: every CoreParams (entries of at most 64 bits, which CoreParams
 guarantees: T <= 64, bias_bits <= 40, likelihoods of 2 words at most).
 """
 
-from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value, signed, unsigned
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value, signed
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..registers import Access, Register, RegisterMap, TAG_BITS
-from .classifier import ClassLoadKind, class_load_layout
-from .distance import field_load_layout
-from .layouts import video_status_signature
-from .region_classifier import region_request_layout, region_result_layout
+from ..registers import Access, Register, RegisterMap
+from .layouts import (ClassLoadKind, TAG, class_load_layout, field_load_layout,
+                      region_request_layout, region_result_layout, video_status_signature)
 from .video_input import frame_size_signature, video_input_status_signature
 
-__all__ = ["ControlStatus", "avalon_mm_signature", "control_signature",
-           "core_status_signature", "TAG"]
-
-TAG = unsigned(TAG_BITS)
+__all__ = ["ControlStatus", "avalon_mm_signature", "control_signature", "core_status_signature"]
 
 
 def avalon_mm_signature(address_bits):

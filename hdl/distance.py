@@ -13,30 +13,10 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arith import popcount
-from .binarize import PatchBinarizer, code_layout, patch_in_layout
+from .binarize import PatchBinarizer
+from .layouts import code_layout, dv_layout, field_load_layout, patch_in_layout
 
-__all__ = ["HammingDistance", "PatchDistance", "dictionary_init", "distance_layout",
-           "dv_layout", "field_load_layout"]
-
-
-def distance_layout(params):
-    """DV: K distances of dist_bits each, element k for field k."""
-    return data.ArrayLayout(unsigned(params.dist_bits), params.num_fields)
-
-
-def dv_layout(params, tag=unsigned(0)):
-    return data.StructLayout({"dv": distance_layout(params), "tag": tag})
-
-
-def field_load_layout(params):
-    """One dictionary write: field `index` (0..K-1) becomes `field`; `commit`
-    asks for the written fields to be used from the next frame on (only where
-    the dictionary is double-buffered: FeatureExtractor)."""
-    return data.StructLayout({
-        "index": unsigned(params.field_index_bits),
-        "field": unsigned(params.patch_bits),
-        "commit": unsigned(1),
-    })
+__all__ = ["HammingDistance", "PatchDistance", "dictionary_init"]
 
 
 def dictionary_init(params, dictionary=None):

@@ -18,10 +18,11 @@ from amaranth.hdl import Module, Signal
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .distance import PatchDistance, dictionary_init, field_load_layout
-from .layouts import pixel_tag_layout, video_layout, video_status_signature
+from .distance import PatchDistance, dictionary_init
+from .layouts import (field_load_layout, pfv_layout, pixel_tag_layout, video_layout,
+                      video_status_signature)
 from .take_patch import TakePatch
-from .threshold import SigmaThreshold, pfv_layout
+from .threshold import SigmaThreshold
 
 __all__ = ["FeatureExtractor"]
 

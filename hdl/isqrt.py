@@ -9,10 +9,11 @@ per cycle.
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, unsigned
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
+from .layouts import isqrt_layout, radicand_layout, root_bits
 
-__all__ = ["IntegerSqrt", "IsqrtSweep", "isqrt_layout", "radicand_layout"]
+__all__ = ["IntegerSqrt", "IsqrtSweep"]
 
 MAX_WIDTH = 64
 
@@ -20,22 +21,6 @@ MAX_WIDTH = 64
 def _check_width(width):
     if not isinstance(width, int) or isinstance(width, bool) or not 1 <= width <= MAX_WIDTH:
         raise ValueError(f"width must be an integer in 1..{MAX_WIDTH}, not {width!r}")
-
-
-def _root_bits(width):
-    return (width + 1) // 2
-
-
-def isqrt_layout(width, tag=unsigned(0)):
-    """The result for a `width`-bit radicand: root = floor(sqrt(x)) and
-    exact = 1 iff root * root == x, with the radicand's tag."""
-    return data.StructLayout({"root": unsigned(_root_bits(width)), "exact": unsigned(1),
-                              "tag": tag})
-
-
-def radicand_layout(width, tag=unsigned(0)):
-    """A radicand and a tag that travels with it to its result."""
-    return data.StructLayout({"x": unsigned(width), "tag": tag})
 
 
 class IntegerSqrt(wiring.Component):
@@ -77,7 +62,7 @@ class IntegerSqrt(wiring.Component):
     @staticmethod
     def latency_for(width):
         """The latency of a `width`-bit IntegerSqrt: one stage per root bit."""
-        return _root_bits(width)
+        return root_bits(width)
 
     def expected_cycles(self, n):
         """Cycles from the first of n >= 1 radicands offered to the last result

@@ -22,8 +22,7 @@ from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .avalon import avalon_master_signature
-from .layouts import pixel_tag_layout
-from .threshold import pfv_layout
+from .layouts import pfv_layout, pixel_tag_layout
 
 __all__ = ["PfvWriter", "frame_state_signature"]
 

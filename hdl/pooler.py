@@ -18,11 +18,10 @@ from amaranth.hdl import Module, unsigned
 from amaranth.lib import fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .layouts import pixel_tag_layout
+from .layouts import pfv_layout, pixel_tag_layout, request_layout, result_layout
 from .banked_ram import BankedRam
-from .requests import RequestChecker, request_layout
-from .summation import QuadrantSummer, result_layout
-from .threshold import pfv_layout
+from .requests import RequestChecker
+from .summation import QuadrantSummer
 
 __all__ = ["FramePooler"]
 

@@ -10,38 +10,17 @@ likelihoods are the biases) and must be read by its code.
 """
 
 from amaranth.hdl import Module, unsigned
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .avalon import avalon_master_signature
-from .band_pooler import BandPooler, group_tag_layout
-from .classifier import Classifier, class_load_layout, class_matrix_init, class_out_layout
-from .layouts import pixel_tag_layout
+from .band_pooler import BandPooler
+from .classifier import Classifier, class_matrix_init
+from .layouts import (class_load_layout, pfv_layout, pixel_tag_layout, region_request_layout,
+                      region_result_layout, region_result_tag_layout, want_tag_layout)
 from .pooler import FramePooler
-from .requests import request_layout
-from .threshold import pfv_layout
 
-__all__ = ["RegionClassifier", "region_request_layout", "region_result_layout"]
-
-
-def _inner_tag(tag):
-    return data.StructLayout({"want_fv": unsigned(1), "tag": tag})
-
-
-def region_request_layout(params, tag=unsigned(0), store="frame"):
-    """Two inclusive corners, whether the FV should come back, a tag (and, for
-    the band store, the end-of-group flag)."""
-    inner = _inner_tag(tag)
-    return request_layout(params, group_tag_layout(inner) if store == "band" else inner)
-
-
-def _result_tag(tag, store):
-    fields = {"error": unsigned(2), "tag": tag}
-    return data.StructLayout(fields | {"last": unsigned(1)} if store == "band" else fields)
-
-
-def region_result_layout(params, tag=unsigned(0), store="frame"):
-    return class_out_layout(params, _result_tag(tag, store))
+__all__ = ["RegionClassifier"]
 
 
 class RegionClassifier(wiring.Component):
@@ -69,9 +48,10 @@ class RegionClassifier(wiring.Component):
             raise ValueError(f"store = {store!r} is not supported: allowed 'frame', 'band'")
         class_matrix_init(params, model)        # a bad model raises before a part is made
         self.params, self.store = params, store
-        self._pooler = (BandPooler(params, tag=_inner_tag(tag)) if store == "band" else
-                        FramePooler(params, tag=_inner_tag(tag), init=init, size=size))
-        self._classifier = Classifier(params, model=model, tag=_result_tag(tag, store),
+        self._pooler = (BandPooler(params, tag=want_tag_layout(tag)) if store == "band" else
+                        FramePooler(params, tag=want_tag_layout(tag), init=init, size=size))
+        self._classifier = Classifier(params, model=model,
+                                      tag=region_result_tag_layout(tag, store),
                                       config_domain=config_domain)
         self.cycles_per_fv = self._classifier.cycles_per_fv
         members = {

@@ -9,37 +9,14 @@ cycle, latency 1.
 """
 
 from amaranth.hdl import Module, Signal, unsigned
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..spec import RequestError
 from .arith import first_code
+from .layouts import checked_layout, request_layout
 
-__all__ = ["RequestChecker", "request_layout", "checked_layout", "quadrant_layout"]
-
-
-def request_layout(params, tag=unsigned(0)):
-    return data.StructLayout({
-        "r0": unsigned(params.row_bits), "c0": unsigned(params.col_bits),
-        "r1": unsigned(params.row_bits), "c1": unsigned(params.col_bits),
-        "tag": tag,
-    })
-
-
-def quadrant_layout(params):
-    """Half-open bounds: rows ra..rb-1, columns ca..cb-1 (rb, cb may equal H, X)."""
-    return data.StructLayout({
-        "ra": unsigned(params.row_bits + 1), "rb": unsigned(params.row_bits + 1),
-        "ca": unsigned(params.col_bits + 1), "cb": unsigned(params.col_bits + 1),
-    })
-
-
-def checked_layout(params, tag=unsigned(0)):
-    return data.StructLayout({
-        "quadrants": data.ArrayLayout(quadrant_layout(params), 4),
-        "error": unsigned(2),              # model.pool.RequestError
-        "tag": tag,
-    })
+__all__ = ["RequestChecker"]
 
 
 class RequestChecker(wiring.Component):

@@ -24,17 +24,9 @@ from amaranth.lib.wiring import In, Out
 
 from .arith import column_counts
 from .banked_ram import banked_read_signature
-from .requests import checked_layout
+from .layouts import checked_layout, result_layout
 
-__all__ = ["QuadrantSummer", "result_layout", "pfv_read_signature", "summer_cycles"]
-
-
-def result_layout(params, tag=unsigned(0)):
-    return data.StructLayout({
-        "fv": data.ArrayLayout(unsigned(params.fv_bits), params.feature_len),
-        "error": unsigned(2),
-        "tag": tag,
-    })
+__all__ = ["QuadrantSummer", "pfv_read_signature", "summer_cycles"]
 
 
 def pfv_read_signature(params):

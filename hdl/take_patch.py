@@ -23,13 +23,9 @@ from amaranth.lib.wiring import In, Out
 
 from ..spec import VideoError
 from .arith import first_code
-from .layouts import patch_layout, pixel_tag_layout, video_layout, video_status_signature
+from .layouts import patch_item_layout, patch_layout, video_layout, video_status_signature
 
-__all__ = ["TakePatch", "patch_item_layout"]
-
-
-def patch_item_layout(params):
-    return data.StructLayout({"patch": patch_layout(params), "tag": pixel_tag_layout(params)})
+__all__ = ["TakePatch"]
 
 
 class _State(enum.Enum):

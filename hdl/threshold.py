@@ -16,15 +16,10 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arith import tree_sum
-from .distance import dv_layout
 from .isqrt import IntegerSqrt
+from .layouts import dv_layout, pfv_layout
 
-__all__ = ["SigmaThreshold", "pfv_layout"]
-
-
-def pfv_layout(params, tag=unsigned(0)):
-    """A pixel feature vector, bit k for field k, and its tag."""
-    return data.StructLayout({"pfv": unsigned(params.num_fields), "tag": tag})
+__all__ = ["SigmaThreshold"]
 
 
 class SigmaThreshold(wiring.Component):

@@ -3,18 +3,14 @@ the comparison that reports mismatches with their frame coordinates."""
 
 from dataclasses import dataclass, field
 
-from amaranth.lib import data
 
 import numpy as np
 
-from ..hdl.band_pooler import group_tag_layout
-from ..hdl.distance import field_load_layout
-from ..hdl.layouts import pixel_tag_layout, video_layout
-from ..hdl.region_classifier import region_request_layout, region_result_layout
-from ..hdl.requests import request_layout
-from ..hdl.summation import result_layout, summer_cycles
-from ..hdl.take_patch import patch_item_layout
-from ..hdl.threshold import pfv_layout
+from ..hdl.layouts import (field_load_layout, group_tag_layout, pack, patch_item_layout,
+                           pfv_layout, pixel_tag_layout, region_request_layout,
+                           region_result_layout, request_layout, result_layout, unpack,
+                           video_layout)
+from ..hdl.summation import summer_cycles
 from ..model.binarize import binarize_patches, frame_patches
 from ..model.dictionary import Dictionary
 from ..model.extract import distances, extract_pfv, pfv_of_codes
@@ -106,7 +102,7 @@ def distance_case(params, dictionary, frame, *, writes=(), idle=0.0, backpressur
         inputs += [("i", w) for w in words[done:n]]
         done = n
         if index is not None:
-            inputs.append(("load", layout.const({"index": index, "field": value}).as_value().value))
+            inputs.append(("load", pack(layout, {"index": index, "field": value})))
             if index < params.num_fields:
                 fields[index] = value
     w_out = frame.shape[1] - params.patch_size + 1
@@ -124,11 +120,10 @@ def take_patch_case(params, events, *, idle=0.0, backpressure=0.0, seed=0):
     """A pixel stream (model.video events) through TakePatch."""
     items, frames, errors, last_error = take_patch_items(events, params)
     layout, video = patch_item_layout(params), video_layout(params)
-    inputs = [("i", video.const({"pixel": px, "sof": int(a), "eol": int(b), "eof": int(c)})
-               .as_value().value) for px, a, b, c in events]
-    expected = [layout.const({"patch": list(it.patch), "tag": {
+    inputs = [("i", pack(video, {"pixel": px, "sof": int(a), "eol": int(b), "eof": int(c)})) for px, a, b, c in events]
+    expected = [pack(layout, {"patch": list(it.patch), "tag": {
         "row": it.row, "col": it.col, "first": int(it.first), "last": int(it.last),
-        "border": int(it.border), "error": int(it.error)}}).as_value().value for it in items]
+        "border": int(it.border), "error": int(it.error)}}) for it in items]
     config = BenchConfig(inputs=inputs, outputs={"o": len(items)}, idle=idle,
                          backpressure=backpressure, seed=seed,
                          max_cycles=20 * (len(inputs) + len(items) + 100),
@@ -141,7 +136,7 @@ def take_patch_case(params, events, *, idle=0.0, backpressure=0.0, seed=0):
 
 
 def _describe(layout, word):
-    value = data.Const(layout, word)
+    value = unpack(layout, word)
     tag = value.tag
     return {"row": tag.row, "col": tag.col, "first": tag.first, "last": tag.last,
             "border": tag.border, "error": tag.error,
@@ -174,9 +169,8 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
         for at, new, not_before in loads:
             if at == n:
                 last = new.num_fields - 1
-                inputs += [("load", load_layout.const({"index": k, "field": int(fv),
-                                                       "commit": int(k == last)})
-                            .as_value().value, *(() if not_before is None else (not_before,)))
+                inputs += [("load", pack(load_layout, {"index": k, "field": int(fv),
+                                                       "commit": int(k == last)}), *(() if not_before is None else (not_before,)))
                            for k, fv in enumerate(new.fields)]
                 active[n + (not_before is not None)] = new
         current = active[max(k for k in active if k <= n)]
@@ -186,8 +180,8 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
             expected += words_out
             coords += where
             continue
-        inputs += [("i", video.const({"pixel": px, "sof": int(a), "eol": int(b),
-                                      "eof": int(c)}).as_value().value)
+        inputs += [("i", pack(video, {"pixel": px, "sof": int(a), "eol": int(b),
+                                      "eof": int(c)}))
                    for px, a, b, c in events]
         items = take_patch_items(events, params)[0]
         codes = binarize_patches(np.array([it.patch for it in items]).reshape(-1, params.patch_bits),
@@ -195,9 +189,9 @@ def extractor_case(params, dictionary, frames_or_events, *, loads=(), idle=0.0,
         pfv = pfv_of_codes(codes, current, params)
         for it, vec in zip(items, pfv):
             bits = 0 if it.border else int.from_bytes(vec.tobytes(), "little")
-            expected.append(layout.const({"pfv": bits, "tag": {
+            expected.append(pack(layout, {"pfv": bits, "tag": {
                 "row": it.row, "col": it.col, "first": int(it.first), "last": int(it.last),
-                "border": int(it.border), "error": int(it.error)}}).as_value().value)
+                "border": int(it.border), "error": int(it.error)}}))
             coords.append((it.row, it.col))
     limit = 30 * params.cycles_per_pixel * (len(inputs) + 2 * len(expected) + 200)
     config = BenchConfig(inputs=inputs, outputs={"o": len(expected)}, idle=idle,
@@ -237,7 +231,7 @@ def _largest_request_cycles(params):
 
 
 def _describe_pfv(layout, word):
-    value = data.Const(layout, word)
+    value = unpack(layout, word)
     tag = value.tag
     return {"row": tag.row, "col": tag.col, "first": tag.first, "last": tag.last,
             "border": tag.border, "error": tag.error, "pfv": hex(value.pfv)}
@@ -270,11 +264,10 @@ def pool_case(params, volume, rects, *, tag_bits=8, idle=0.0, backpressure=0.0, 
     inputs = []
     if via_stream:
         item = pfv_layout(params, pixel_tag_layout(params))
-        inputs = [("pfv", item.const({"pfv": word, "tag": {
-            "row": n // w, "col": n % w, "first": int(n == 0), "last": int(n == h * w - 1)}})
-            .as_value().value) for n, word in enumerate(words)]
-    inputs += [("i", req.const({"r0": int(r0), "c0": int(c0), "r1": int(r1), "c1": int(c1),
-                                "tag": n & limit}).as_value().value)
+        inputs = [("pfv", pack(item, {"pfv": word, "tag": {
+            "row": n // w, "col": n % w, "first": int(n == 0), "last": int(n == h * w - 1)}})) for n, word in enumerate(words)]
+    inputs += [("i", pack(req, {"r0": int(r0), "c0": int(c0), "r1": int(r1), "c1": int(c1),
+                                "tag": n & limit}))
                for n, (r0, c0, r1, c1) in enumerate(rects)]
     fv_words = pack_rows(fvs, params.fv_bits) if len(rects) else []
     err_at, tag_at = res["error"].offset, res["tag"].offset
@@ -314,16 +307,15 @@ def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=
     req = region_request_layout(params, unsigned(tag_bits))
     res = region_result_layout(params, unsigned(tag_bits))
     limit = (1 << tag_bits) - 1
-    inputs = [("i", req.const({"r0": int(r0), "c0": int(c0), "r1": int(r1), "c1": int(c1),
-                               "tag": {"want_fv": int(want[n]), "tag": n & limit}})
-               .as_value().value) for n, (r0, c0, r1, c1) in enumerate(rects)]
+    inputs = [("i", pack(req, {"r0": int(r0), "c0": int(c0), "r1": int(r1), "c1": int(c1),
+                               "tag": {"want_fv": int(want[n]), "tag": n & limit}})) for n, (r0, c0, r1, c1) in enumerate(rects)]
     expected = []
     for n in range(len(rects)):
         likelihoods = [int(v) for v in cl[n]] + [0] * (params.num_classes - rows)
-        expected.append(res.const({
+        expected.append(pack(res, {
             "likelihoods": likelihoods, "label": int(labels[n]), "fv": fvs[n].tolist(),
             "want_fv": int(want[n]), "tag": {"error": int(errors[n]), "tag": n & limit},
-        }).as_value().value)
+        }))
     memory = [0] * (params.max_width * params.max_height)
     for n, v in enumerate(volume.reshape(h * w, -1)):
         memory[(n // w) * params.max_width + n % w] = int.from_bytes(v.tobytes(), "little")
@@ -331,8 +323,8 @@ def region_case(params, volume, rects, model, *, want_fv=None, tag_bits=8, idle=
                          backpressure=backpressure, seed=seed,
                          max_cycles=8 * (len(rects) * (_largest_request_cycles(params) + params.num_classes *
                                                        params.feature_len + 50) + 1000))
-    decode = lambda word: {"label": data.Const(res, word).label,
-                           "error": data.Const(res, word).tag.error}
+    decode = lambda word: {"label": unpack(res, word).label,
+                           "error": unpack(res, word).tag.error}
     case = Case(config, {"o": expected}, {"o": decode}, {"o": [tuple(r) for r in rects.tolist()]})
     case.memory, case.frame_size = memory, (w, h)
     return case
@@ -394,9 +386,8 @@ def band_case(params, frames, groups, *, tag_bits=8, idle=0.0, backpressure=0.0,
         fv_words = pack_rows(fvs, params.fv_bits)
         for k, (r0, c0, r1, c1) in enumerate(rects.tolist()):
             tag = {"tag": n & limit, "last": int(k == len(rects) - 1)}
-            inputs.append(("i", req.const({"r0": r0, "c0": c0, "r1": r1, "c1": c1, "tag": tag})
-                           .as_value().value))
-            expected.append(res.const({"error": int(codes[k]), "tag": tag}).as_value().value
+            inputs.append(("i", pack(req, {"r0": r0, "c0": c0, "r1": r1, "c1": c1, "tag": tag})))
+            expected.append(pack(res, {"error": int(codes[k]), "tag": tag})
                             | fv_words[k])
             rects_all.append((g, r0, c0, r1, c1))
             n += 1
@@ -434,14 +425,14 @@ def region_band_case(params, frames, groups, model, *, want_fv=None, tag_bits=8,
         for k, (r0, c0, r1, c1) in enumerate(rects.tolist()):
             want = 1 if want_fv is None else int(want_fv[n])
             last = int(k == len(rects) - 1)
-            inputs.append(("i", req.const({"r0": r0, "c0": c0, "r1": r1, "c1": c1, "tag": {
-                "tag": {"want_fv": want, "tag": n & limit}, "last": last}}).as_value().value))
-            expected.append(res.const({
+            inputs.append(("i", pack(req, {"r0": r0, "c0": c0, "r1": r1, "c1": c1, "tag": {
+                "tag": {"want_fv": want, "tag": n & limit}, "last": last}})))
+            expected.append(pack(res, {
                 "likelihoods": [int(v) for v in cl[k]] + [0] * (params.num_classes - rows),
                 "label": int(labels[k]), "fv": fvs[k].tolist(),
                 "want_fv": want,
                 "tag": {"error": int(codes[k]), "tag": n & limit, "last": last},
-            }).as_value().value)
+            }))
             rects_all.append((g, r0, c0, r1, c1))
             n += 1
     budget = n * (_largest_request_cycles(params) + params.num_classes * params.feature_len)
@@ -449,8 +440,8 @@ def region_band_case(params, frames, groups, model, *, want_fv=None, tag_bits=8,
                          seed=seed, max_cycles=4 * (budget + 4 * len(inputs)) + 5000,
                          lanes=True, drain_cycles=256 + 4 * params.max_width,
                          probes=["violations"])
-    decode = lambda word: {"label": data.Const(res, word).label,
-                           "error": data.Const(res, word).tag.error,
-                           "tag": data.Const(res, word).tag.tag}
+    decode = lambda word: {"label": unpack(res, word).label,
+                           "error": unpack(res, word).tag.error,
+                           "tag": unpack(res, word).tag.tag}
     return Case(config, {"o": expected}, {"o": decode}, {"o": rects_all},
                 probes={"violations": 0})

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from amaranth.hdl import Value
 
+from ..hdl.layouts import pack
 from ..programs import request_program
 from ..registers import RegisterMap
 from .system import csr_layout
@@ -48,9 +49,8 @@ class RegisterCpu:
         ctx, port = self.ctx, self.bench.csr
         while self._rng.random() < self._idle:
             await ctx.tick()
-        ctx.set(Value.cast(port.payload), self._layout.const(
-            {"address": self._address(where) // 4, "data": data, "write": write})
-            .as_value().value)
+        ctx.set(Value.cast(port.payload), pack(self._layout, 
+            {"address": self._address(where) // 4, "data": data, "write": write}))
         ctx.set(port.valid, 1)
         await ctx.tick().until(port.ready)
         ctx.set(port.valid, 0)

@@ -20,7 +20,8 @@ from amaranth.hdl import ClockDomain, ClockSignal, Module, ResetSignal, unsigned
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..hdl.core import Core, core_request_layout, core_result_layout
+from ..hdl.core import Core
+from ..hdl.layouts import core_request_layout, core_result_layout, pack, unpack
 from ..model import extract_pfv
 from ..model.avalon_video import control_packet, video_packet
 from ..model.core import FrameResult
@@ -108,8 +109,7 @@ def video_beats(params, frame, *, cut=None):
         beats = beats[:len(beats) - frame.size + cut]
         beats[-1] = type(beats[-1])(beats[-1].data, beats[-1].sop, True)
     layout = video_beat_layout(params)
-    return [layout.const({"data": b.data, "sop": int(b.sop), "eop": int(b.eop)})
-            .as_value().value for b in beats]
+    return [pack(layout, {"data": b.data, "sop": int(b.sop), "eop": int(b.eop)}) for b in beats]
 
 
 class CoreProgram:
@@ -127,22 +127,19 @@ class CoreProgram:
 
     def write(self, address, word):
         """The bench input of a register write."""
-        return ("csr", self._access.const({"address": address // 4, "data": word, "write": 1})
-                .as_value().value)
+        return ("csr", pack(self._access, {"address": address // 4, "data": word, "write": 1}))
 
     def read(self, name, after=None):
         """The bench input of a register read (after the port `after` has finished)."""
-        item = ("csr", self._access.const({"address": self.rmap.offset(name) // 4})
-                .as_value().value)
+        item = ("csr", pack(self._access, {"address": self.rmap.offset(name) // 4}))
         return item + ((f"after:{after}",) if after else ())
 
 
 def request_word(params, rect, *, tag, want_fv, last):
     """A request of the core's request sink (hdl.core.core_request_layout)."""
-    return core_request_layout(params).const({
+    return pack(core_request_layout(params), {
         "r0": int(rect[0]), "c0": int(rect[1]), "r1": int(rect[2]), "c1": int(rect[3]),
-        "tag": {"tag": {"want_fv": int(want_fv), "tag": tag}, "last": int(last)}}
-    ).as_value().value
+        "tag": {"tag": {"want_fv": int(want_fv), "tag": tag}, "last": int(last)}})
 
 
 def run_budget(params, inputs, requests, frames):
@@ -230,7 +227,6 @@ class CoreRun:
 
     def decode(self, outcome):
         """([FrameResult], RunStats) of a BenchResult."""
-        from amaranth.lib import data
         p, rows = self.params, len(self.classifier.bias)
         answers = outcome.outputs["csr_data"]
         if answers[0] != MAGIC:
@@ -242,7 +238,7 @@ class CoreRun:
             result = self._host_answers(plan)
             items = list(plan.sent) + [None] * plan.hidden
             for k, n in enumerate(items):
-                value = data.Const(layout, next(words))
+                value = unpack(layout, next(words))
                 _, tag, want = self.requests[seq]
                 got = (value.tag.tag, value.tag.last, value.want_fv)
                 if got != (tag, int(k == len(items) - 1), int(want)):
@@ -346,10 +342,10 @@ def system_case(params, dictionary, model, frames, groups, *, reset_at=None, idl
             last, want = int(k == len(rects) - 1), tag % 2
             inputs.append(("requests", request_word(params, rect, tag=tag, want_fv=want,
                                                     last=last), start))
-            word = res.const({
+            word = pack(res, {
                 "likelihoods": [int(v) for v in cl[k]] + [0] * (params.num_classes - rows),
                 "label": int(labels[k]), "fv": fvs[k].tolist(), "want_fv": want,
-                "tag": {"error": int(codes[k]), "tag": tag, "last": last}}).as_value().value
+                "tag": {"error": int(codes[k]), "tag": tag, "last": last}})
             expected.append(word)
             tag += 1
     bad_requests = sum(int((c != 0).sum()) for _, c in group_results(good, groups, params))

@@ -34,7 +34,8 @@ from amaranth.hdl._ir import PortDirection
 from amaranth.lib import wiring
 from amaranth.vendor import IntelPlatform
 
-from ..hdl.classifier import class_matrix_init, coef_word_layout
+from ..hdl.classifier import class_matrix_init
+from ..hdl.layouts import coef_word_layout, pack
 
 __all__ = ["PIXEL_MHZ", "CORE_MHZ", "DEVICE", "FAMILY", "sdc_text", "qsf_text",
            "write_quartus_tree", "hw_tcl_text", "signature_ports", "write_mif", "read_mif",
@@ -353,7 +354,7 @@ def classifier_images(model, params):
     coef_words, biases = class_matrix_init(params, model)
     layout = coef_word_layout(params)
     mask_b = (1 << params.bias_bits) - 1
-    return {"coefs": ([layout.const(word).as_value().value for word in coef_words],
+    return {"coefs": ([pack(layout, word) for word in coef_words],
                       layout.size),
             "biases": ([b & mask_b for b in biases], params.bias_bits)}
 

@@ -14,14 +14,14 @@ from pathlib import Path
 
 from ..hdl.avalon import AvalonArbiter
 from ..hdl.band import PfvBand
-from ..hdl.band_pooler import BandPooler, group_tag_layout
+from ..hdl.band_pooler import BandPooler
 from ..hdl.binarize import PatchBinarizer
 from ..hdl.classifier import Classifier
 from ..hdl.core import Core
 from ..hdl.csr import ControlStatus
 from ..hdl.distance import HammingDistance
 from ..hdl.extractor import FeatureExtractor
-from ..hdl.layouts import pixel_tag_layout
+from ..hdl.layouts import group_tag_layout, pixel_tag_layout
 from ..hdl.pfv_writer import PfvWriter
 from ..hdl.requests import RequestChecker
 from ..hdl.summation import QuadrantSummer

@@ -11,11 +11,9 @@ from amaranth.hdl import unsigned
 
 from ..arguments import dictionary as dictionary_of
 from ..arguments import emit
-from ..hdl.band_pooler import group_tag_layout
 from ..hdl.distance import PatchDistance
 from ..hdl.extractor import FeatureExtractor
 from ..hdl.pooler import FramePooler
-from ..hdl.summation import result_layout
 from ..model import extract_pfv
 from ..model.images import crop, load_image
 from ..model.pool import check_requests, sliding_windows
@@ -23,6 +21,7 @@ from ..model.store import band_schedule, request_cycles
 from ..params import CoreParams
 from ..sim.cases import band_case, compare, distance_case, extractor_case, pool_case, run_case
 from ..sim.memory_model import BandPoolerBench, MemoryTiming
+from ..hdl.layouts import group_tag_layout, result_layout
 
 __all__ = ["simulate_distance", "simulate_extract", "simulate_pool", "pool_requests",
            "pipeline_latency"]

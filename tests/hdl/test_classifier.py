@@ -7,8 +7,9 @@ import pytest
 from amaranth.hdl import unsigned
 
 from brfcore import CoreParams
-from brfcore.hdl.classifier import (Classifier, ClassLoadKind, class_in_layout,
-                                    class_load_layout, class_out_layout)
+from brfcore.hdl.classifier import Classifier
+from brfcore.hdl.layouts import (ClassLoadKind, class_in_layout, class_load_layout,
+                                 class_out_layout, pack, unpack)
 from brfcore.model import QuantizedClassifier, train_classifier
 from brfcore.sim.cases import Case, run_case
 from brfcore.sim.engine import BenchConfig
@@ -40,8 +41,8 @@ def classifier_case(params, program, *, model=None, tag=TAG, idle=0.0, backpress
 
     def load(kind, row, index, value):
         nonlocal rows
-        word = l_layout.const({"kind": kind, "row": row, "index": index,
-                               "value": value}).as_value().value
+        word = pack(l_layout, {"kind": kind, "row": row, "index": index,
+                               "value": value})
         if kind == ClassLoadKind.COEF and row < j_max and index < g:
             coefs[row, index] = value
         elif kind == ClassLoadKind.BIAS and row < j_max:
@@ -69,11 +70,10 @@ def classifier_case(params, program, *, model=None, tag=TAG, idle=0.0, backpress
         cl = golden.likelihoods([fv])[0]
         label = int(golden.labels([fv])[0])
         results.append((np.concatenate([cl, np.zeros(j_max - rows, np.int64)]), label))
-        inputs.append(("i", i_layout.const({"fv": fv, "want_fv": want, "tag": n % 256})
-                       .as_value().value))
-        expected.append(o_layout.const({
+        inputs.append(("i", pack(i_layout, {"fv": fv, "want_fv": want, "tag": n % 256})))
+        expected.append(pack(o_layout, {
             "likelihoods": [int(x) for x in results[-1][0]], "label": label, "fv": fv,
-            "want_fv": want, "tag": n % 256}).as_value().value)
+            "want_fv": want, "tag": n % 256}))
     config = BenchConfig(inputs=inputs, outputs={"o": len(expected)}, idle=idle,
                          backpressure=backpressure, seed=seed,
                          max_cycles=20 * (len(inputs) * (j_max * g + 8) + 100))
@@ -83,8 +83,7 @@ def classifier_case(params, program, *, model=None, tag=TAG, idle=0.0, backpress
 
 
 def _describe(layout, word):
-    from amaranth.lib import data
-    v = data.Const(layout, word)
+    v = unpack(layout, word)
     return {"likelihoods": [v.likelihoods[j] for j in range(len(v.likelihoods))],
             "label": v.label, "want_fv": v.want_fv, "tag": v.tag}
 
@@ -222,8 +221,7 @@ def test_trained_classifier_loaded_at_run_time(classes):
     case, _, result = _run(p, [q] + list(test), idle=0.2, backpressure=0.2,
                            seed=classes)
     o_layout = class_out_layout(p, TAG)
-    from amaranth.lib import data
-    got = [data.Const(o_layout, w).label for w in result.outputs["o"]]
+    got = [unpack(o_layout, w).label for w in result.outputs["o"]]
     assert got == q.labels(test).tolist()
     assert len(set(got)) > 1
 

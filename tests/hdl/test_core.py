@@ -5,12 +5,14 @@ import pytest
 from amaranth.hdl import Value
 
 from brfcore import CoreParams
+from brfcore.hdl.layouts import pack, unpack
 from brfcore.model.pool import sliding_windows
 from brfcore.sim.cases import run_case
 from brfcore.sim.memory_model import MemoryTiming
 from brfcore.sim.system import SystemBench, system_case
 
-from helpers import CORE_SMALL, assert_matches, learned_dictionary, put, random_classifier, random_rects
+from helpers import (CORE_SMALL, assert_matches, learned_dictionary, put, random_classifier,
+                     random_rects)
 
 SMALL = CORE_SMALL
 
@@ -110,7 +112,6 @@ def test_requests_through_the_registers(camera):
     RESULT_POP), group 2 from both at once, its `last` from the sink once the
     CPU's part is taken; each result goes back where its request came from,
     in order, and equals the model's; random idle, backpressure, memory timing."""
-    from amaranth.lib import data
     from amaranth.sim import Simulator
     from brfcore.hdl.core import core_request_layout, core_result_layout
     from brfcore.model import extract_pfv
@@ -167,10 +168,9 @@ def test_requests_through_the_registers(camera):
         for g, rect, tag, want, last in plan["sink"]:
             # group 2 only after the CPU's group 1 is taken; its last after the CPU's part
             await until(ctx, "loaded" if g == 0 else "cpu taken 2" if last else "cpu taken 1")
-            await put(ctx, bench.requests, req.const({
+            await put(ctx, bench.requests, pack(req, {
                 "r0": rect[0], "c0": rect[1], "r1": rect[2], "c1": rect[3],
-                "tag": {"tag": {"want_fv": int(want), "tag": tag}, "last": last}})
-                .as_value().value, idle=0.2, rng=sim_rng)
+                "tag": {"tag": {"want_fv": int(want), "tag": tag}, "last": last}}), idle=0.2, rng=sim_rng)
             if last:
                 flags.add(f"sink taken {g}")
 
@@ -181,7 +181,7 @@ def test_requests_through_the_registers(camera):
             ctx.set(out.ready, ready)
             _, _, valid, word = await ctx.tick().sample(out.valid, Value.cast(out.payload))
             if valid and ready:
-                v = data.Const(res, word)
+                v = unpack(res, word)
                 want = v.want_fv
                 got["sink"].append(CpuResult(
                     v.tag.tag, v.tag.last, want, v.tag.error, v.label,

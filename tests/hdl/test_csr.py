@@ -11,12 +11,11 @@ from amaranth.lib import data, wiring
 from amaranth.sim import Simulator
 
 from brfcore import CoreParams
-from brfcore.hdl.classifier import ClassLoadKind, class_load_layout
-from brfcore.hdl.csr import TAG, ControlStatus
-from brfcore.hdl.distance import field_load_layout
+from brfcore.hdl.csr import ControlStatus
 from brfcore.hdl.extractor import FeatureExtractor
-from brfcore.hdl.region_classifier import (RegionClassifier, region_request_layout,
-                                           region_result_layout)
+from brfcore.hdl.layouts import (ClassLoadKind, TAG, class_load_layout, field_load_layout, pack,
+                                 region_request_layout, region_result_layout)
+from brfcore.hdl.region_classifier import RegionClassifier
 from brfcore.model import QuantizedClassifier
 from brfcore.model.pool import check_requests, pool_features
 from brfcore.registers import Access, RegisterMap
@@ -166,7 +165,7 @@ class Bench:
 
 
 def _load(layout, **fields):
-    return layout.const(fields).as_value().value
+    return pack(layout, fields)
 
 
 # -- reset values, the ID block, RW read-back ----------------------------------------------

@@ -12,7 +12,8 @@ from amaranth.lib import wiring
 from amaranth.sim import Simulator
 
 from brfcore import CoreParams
-from brfcore.hdl.isqrt import IntegerSqrt, IsqrtSweep, isqrt_layout
+from brfcore.hdl.isqrt import IntegerSqrt, IsqrtSweep
+from brfcore.hdl.layouts import isqrt_layout, pack
 from brfcore.sim.engine import BenchConfig
 from brfcore.sim.pysim import simulate_amaranth
 
@@ -177,11 +178,11 @@ def test_tag_travels_with_its_radicand():
     tags = [rng.randrange(1 << 9) for _ in xs]
     lin, lout = radicand_layout(20, unsigned(9)), isqrt_layout(20, unsigned(9))
     config = BenchConfig(
-        inputs=[("i", lin.const({"x": x, "tag": t}).as_value().value) for x, t in zip(xs, tags)],
+        inputs=[("i", pack(lin, {"x": x, "tag": t})) for x, t in zip(xs, tags)],
         outputs={"o": len(xs)}, idle=0.3, backpressure=0.3, seed=4)
     result = simulate_amaranth(IntegerSqrt(width=20, tag=unsigned(9)), config)
-    want = [lout.const({"root": math.isqrt(x), "exact": int(math.isqrt(x) ** 2 == x),
-                        "tag": t}).as_value().value for x, t in zip(xs, tags)]
+    want = [pack(lout, {"root": math.isqrt(x), "exact": int(math.isqrt(x) ** 2 == x),
+                        "tag": t}) for x, t in zip(xs, tags)]
     assert result.outputs["o"] == want
 
 
