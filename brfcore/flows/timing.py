@@ -15,9 +15,13 @@ here), beside the LUT levels of the Stratix-family flow.
                 cyclonev` (yosys `ltp`), the ALM family of the Stratix V, for
                 comparing the two families block by block
 
-Out of context, every port is left unconstrained and paths start and end at
-registers: a block's registered outputs give them. Each report is cached in
-build/timing, keyed by the Verilog, the scripts and the tool versions.
+Out of context, nextpnr times only paths between registers. Every block of
+one clock domain is therefore measured inside `Registered`, which puts a
+register on each of its ports (as the neighbouring blocks' registered
+outputs and inputs do in the core), so that the paths from its inputs and
+to its outputs are timed too. The core is measured as it is: its ports
+lead to FIFOs and registers. Each report is cached in build/timing, keyed
+by the Verilog, the scripts and the tool versions.
 
 What the ECP5-85 cannot hold is reduced and said so in the block's `config`:
 its 208 DP16KD blocks hold 3.7 Mbit, less than a 64-line band of 640 pixels of
@@ -32,7 +36,9 @@ import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from amaranth.hdl import unsigned
+from amaranth.hdl import Module, unsigned
+from amaranth.lib import wiring
+from amaranth.lib.wiring import In
 
 from ..hdl.avalon import AvalonArbiter
 from ..hdl.band import PfvBand
@@ -55,8 +61,8 @@ from ..params import CoreParams
 from ..sim.cocotb_run import emit_verilog
 from .resources import strip_zero_memory_init
 
-__all__ = ["DEVICE", "TARGET_MHZ", "BLOCKS", "core_config", "place_and_route", "timing_report",
-           "timing_markdown", "parse_nextpnr_report", "tool_versions"]
+__all__ = ["DEVICE", "TARGET_MHZ", "BLOCKS", "Registered", "core_config", "place_and_route",
+           "timing_report", "timing_markdown", "parse_nextpnr_report", "tool_versions"]
 
 DEVICE = "LFE5UM-85F-8"
 NEXTPNR_DEVICE = ["--85k", "--speed", "8", "--package", "CABGA381"]
@@ -79,6 +85,27 @@ def tool_versions():
         except PackageNotFoundError:
             out[name] = None
     return out
+
+
+class Registered(wiring.Component):
+    """`block` with a register on every port, in the sync domain: the same
+    signature, one cycle more each way. Only for timing: a stream's valid,
+    ready and payload are each delayed a cycle, which no real neighbour does."""
+
+    def __init__(self, block):
+        self._block = block
+        super().__init__(block.signature)
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.block = block = self._block
+        inner = dict((path, value) for path, _, value in block.signature.flatten(block))
+        for path, member, outer in self.signature.flatten(self):
+            if member.flow == In:
+                m.d.sync += inner[path].eq(outer)
+            else:
+                m.d.sync += outer.eq(inner[path])
+        return m
 
 
 def core_config(params=None):
@@ -223,11 +250,13 @@ def timing_report(names=None, *, params=None, workdir="build/timing", log=None):
         if log:
             log(f"timing: {name}")
         if name in full:
-            report = place_and_route(full[name](), f"brfcore_{name}", workdir=workdir)
+            report = place_and_route(Registered(full[name]()), f"brfcore_{name}",
+                                     workdir=workdir)
             report["config"] = "the paper's"
         else:
-            report = place_and_route(REDUCED[name](reduced, dictionary), f"brfcore_{name}",
-                                     workdir=workdir)
+            block = REDUCED[name](reduced, dictionary)
+            report = place_and_route(block if name == "core" else Registered(block),
+                                     f"brfcore_{name}", workdir=workdir)
             report["config"] = {"max_width": reduced.max_width,
                                 "why": "the ECP5-85's 3.7 Mbit of block RAM"}
         if name == "core":
