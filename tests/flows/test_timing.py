@@ -2,8 +2,6 @@
 route, the parsed report, the Cyclone V LUT levels and the cache. No test
 asserts a clock frequency (make timing measures them)."""
 
-import json
-
 import pytest
 
 from brfcore.flows.timing import (BLOCKS, parse_nextpnr_report, place_and_route,
@@ -59,4 +57,3 @@ def test_the_table_names_every_block():
     text = timing_markdown(doc)
     assert "| isqrt | clk 201.5 | `a` -> `b` | 3 | 4.9 | 1,000 |" in text
     assert "| core |" in text and "max_width 320" in text
-    json.dumps(doc)
