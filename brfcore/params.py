@@ -9,7 +9,7 @@ its own.
 from dataclasses import dataclass, field, fields, replace
 from fractions import Fraction
 
-__all__ = ["CoreParams"]
+__all__ = ["CoreParams", "POOLINGS"]
 
 
 def _bits(n):
@@ -41,11 +41,16 @@ _RANGES = {
     "mem_burst": (1, 256),
     "mem_pending": (1, 64),
     "sum_lanes": (1, 64),
+    "iv_cell": (2, 64),
 }
 
 _SPARSITY_LIMIT = 4  # |m| < 4: beyond it every threshold is saturated anyway
 _PAPER_MACS = 20     # the paper's multipliers (Fig. 5: J = 10, G = 400)
-_POOLINGS = {"summer": "hdl.summation.QuadrantSummer"}   # pooling: the block that sums
+# pooling: the blocks that sum
+_POOLINGS = {"summer": "hdl.summation.QuadrantSummer",
+             "integral": "hdl.integral.IntegralVectorCalculator on the cell grid, the summer "
+                         "for the rest"}
+POOLINGS = tuple(_POOLINGS)
 # parameters whose None is a default derived from the others (CoreParams.replace)
 _DERIVED = ("fv_bits", "band_lines", "fold", "macs")
 
@@ -104,7 +109,15 @@ class CoreParams:
         gives the paper's 20, at most G.
     pooling : str
         How a request's feature vector is summed: "summer", the quadrant
-        summer over the stored PFVs (the only one for now).
+        summer over the band's PFVs; "integral", integral vectors of c x c
+        cells (docs/spec.md section 5) for the requests on the cell grid and
+        the summer for the others.
+    iv_cell : int
+        c, side of a cell of the integral vectors (docs/spec.md section 5,
+        "Integral pooling"): a power of two, 2..64, at most max_quadrant. A
+        request whose quadrant bounds are multiples of c is answered from
+        corner reads; the paper's detection windows sit on its 8-pixel grid.
+        Read only by pooling "integral".
     """
 
     patch_size: int = 4
@@ -127,6 +140,7 @@ class CoreParams:
     fold: int = field(default=None)
     macs: int = field(default=None)
     pooling: str = "summer"
+    iv_cell: int = 8
 
     def __post_init__(self):
         for name, (lo, hi) in _RANGES.items():
@@ -135,9 +149,15 @@ class CoreParams:
                 raise TypeError(f"{name} must be an integer, not {value!r}")
             if not lo <= value <= hi:
                 raise ValueError(f"{name} = {value} is out of range: allowed {lo}..{hi}")
-        if self.sum_lanes & (self.sum_lanes - 1):
-            raise ValueError(f"sum_lanes = {self.sum_lanes} is not a power of two: allowed "
-                             f"1, 2, 4, 8, 16, 32, 64")
+        for name in ("sum_lanes", "iv_cell"):
+            value = getattr(self, name)
+            if value & (value - 1):
+                lo, hi = _RANGES[name]
+                raise ValueError(f"{name} = {value} is not a power of two: allowed " + ", ".join(
+                    str(1 << b) for b in range(lo.bit_length() - 1, hi.bit_length())))
+        if self.pooling == "integral" and self.iv_cell > self.max_quadrant:
+            raise ValueError(f"iv_cell = {self.iv_cell} is out of range: allowed up to "
+                             f"max_quadrant = {self.max_quadrant} (pooling 'integral')")
         if self.max_width < self.patch_size or self.max_height < self.patch_size:
             raise ValueError(
                 f"max_width x max_height = {self.max_width}x{self.max_height} is smaller "
@@ -178,6 +198,10 @@ class CoreParams:
         if self.pooling not in _POOLINGS:
             raise ValueError(f"pooling = {self.pooling!r} is not supported: allowed " + ", ".join(
                 f"{name!r} ({block})" for name, block in _POOLINGS.items()))
+        if self.pooling == "integral" and self.fv_max < self.iv_cell ** 2 // 2:
+            raise ValueError(f"fv_bits = {self.fv_bits} is out of range for pooling "
+                             f"'integral': allowed from {_bits(self.iv_cell ** 2 // 2)} (half a cell: "
+                             f"{self.iv_cell ** 2 // 2} counts)")
         if self.coef_bits + self.fv_bits > 48:
             raise ValueError(f"coef_bits + fv_bits = {self.coef_bits + self.fv_bits} is out "
                              f"of range: allowed up to 48 (one product per multiplier)")
@@ -319,6 +343,24 @@ class CoreParams:
     @property
     def fv_max(self):
         return (1 << self.fv_bits) - 1
+
+    @property
+    def iv_bits(self):
+        """S, bits of an integral-vector entry (kept mod 2^S): a quadrant's strip
+        of one cell row holds at most max_quadrant * iv_cell counts < 2^S."""
+        return _bits(self.max_quadrant * self.iv_cell)
+
+    @property
+    def iv_rows(self):
+        """Cell rows in the ring of integral vectors: those of the tallest request
+        on the grid (2 * (max_quadrant // iv_cell)), up to a power of two so that
+        cell row g is in slot g mod iv_rows."""
+        return 1 << max(0, 2 * (self.max_quadrant // self.iv_cell) - 1).bit_length()
+
+    @property
+    def iv_cols(self):
+        """Integral vectors of a cell row (max_width // iv_cell; H[g, 0] = 0 is implicit)."""
+        return self.max_width // self.iv_cell
 
     @property
     def col_bits(self):

@@ -74,6 +74,9 @@ def test_fold_macs_and_pooling_defaults():
     assert (p.fold, p.cycles_per_pixel) == (100, 1)           # a pixel per clock
     assert (p.macs, p.mac_groups) == (20, 20)                  # the paper's 20 MACs
     assert p.pooling == "summer"
+    assert (p.iv_cell, p.iv_bits, p.iv_rows, p.iv_cols) == (8, 9, 8, 80)
+    assert CoreParams(max_quadrant=4).iv_cell == 8             # read only by "integral"
+    assert CoreParams(pooling="integral", max_quadrant=24, iv_cell=4).iv_rows == 16   # 12 up
     assert CoreParams(num_fields=3).macs == 12                 # at most G = 4K
     assert (CoreParams(fold=20).cycles_per_pixel, CoreParams(fold=7).cycles_per_pixel) == (5, 15)
     assert CoreParams(num_fields=5, macs=6).mac_groups == 4    # 20 = 6 + 6 + 6 + 2
@@ -98,8 +101,13 @@ def test_fold_macs_and_pooling_defaults():
      r"macs = 21 is out of range: allowed 1..20 \(feature_len\)"),
     ({"macs": 2.0}, TypeError, r"macs must be an integer or None, not 2.0"),
     ({"macs": True}, TypeError, r"macs must be an integer or None, not True"),
-    ({"pooling": "integral"}, ValueError,
-     r"pooling = 'integral' is not supported: allowed 'summer' \(hdl.summation.QuadrantSummer\)"),
+    ({"pooling": "sum"}, ValueError,
+     r"pooling = 'sum' is not supported: allowed 'summer' \(hdl.summation.QuadrantSummer\), "
+     r"'integral' \(hdl.integral.IntegralVectorCalculator on the cell grid"),
+    ({"pooling": "integral", "max_quadrant": 4}, ValueError,
+     r"iv_cell = 8 is out of range: allowed up to max_quadrant = 4 \(pooling 'integral'\)"),
+    ({"pooling": "integral", "fv_bits": 5}, ValueError,
+     r"fv_bits = 5 is out of range for pooling 'integral': allowed from 6 \(half a cell: 32 counts\)"),
     ({"pooling": None}, TypeError, r"pooling must be a string, not None"),
 ])
 def test_fold_macs_and_pooling_rejected(kw, error, message):
