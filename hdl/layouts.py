@@ -25,7 +25,8 @@ __all__ = [
     "dv_layout", "field_load_layout", "radicand_layout", "isqrt_layout", "root_bits",
     "pfv_layout",
     # PFV store and summation
-    "request_layout", "quadrant_layout", "checked_layout", "result_layout", "group_tag_layout",
+    "request_layout", "quadrant_layout", "checked_layout", "result_layout", "iv_form_layout",
+    "group_tag_layout",
     # classification
     "fv_layout", "class_in_layout", "class_out_layout", "ClassLoadKind", "class_load_layout",
     "coef_word_layout",
@@ -177,6 +178,15 @@ def result_layout(params, tag=unsigned(0)):
         "fv": data.ArrayLayout(unsigned(params.fv_bits), params.feature_len),
         "error": unsigned(2),
         "tag": tag,
+    })
+
+
+def iv_form_layout(params):
+    """The summer's sums of a c x 2c rectangle of cell row `row` (hdl.integral):
+    `first` starts the row at cell 0; `single`: a last odd cell, the right one."""
+    return data.StructLayout({
+        "sums": data.ArrayLayout(unsigned(params.fv_bits), params.feature_len),
+        "row": unsigned(params.row_bits), "first": unsigned(1), "single": unsigned(1),
     })
 
 

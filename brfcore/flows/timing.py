@@ -48,6 +48,7 @@ from ..hdl.core import Core
 from ..hdl.csr import ControlStatus
 from ..hdl.distance import HammingDistance
 from ..hdl.extractor import FeatureExtractor
+from ..hdl.integral import IntegralVectorCalculator
 from ..hdl.isqrt import IntegerSqrt
 from ..hdl.layouts import group_tag_layout, pixel_tag_layout
 from ..hdl.pfv_writer import PfvWriter
@@ -126,6 +127,7 @@ def _blocks(params, dictionary):
         "request_checker": lambda: RequestChecker(params, tag=group),
         "quadrant_summer": lambda: QuadrantSummer(params, tag=group,
                                                   band_lines=params.band_lines),
+        "integral": lambda: IntegralVectorCalculator(params, tag=group),
         "classifier": lambda: Classifier(params),
         "csr": lambda: ControlStatus(params),
     }

@@ -1,0 +1,193 @@
+"""The integral-vector calculator (docs/spec.md section 5, "Integral pooling").
+
+The paper's IV calculator, on a grid of c x c cells (c = iv_cell): within
+cell row g, H[g, x] is the sum of the cells (g, 0) .. (g, x - 1), K entries
+kept modulo 2^S (S = iv_bits), and a quadrant on the grid sums, over its cell
+rows, (H[g, xb] - H[g, xa]) mod 2^S, exact because no strip of a quadrant
+holds 2^S counts (model.integral is the reference). H lives in one RAM, a
+ring of iv_rows cell rows (cell row g in slot g mod iv_rows) of iv_cols
+entries: H[g, x] at word slot * iv_cols + x - 1 (H[g, 0] = 0 is not stored).
+
+Two streams come in:
+
+  form  the sums of the next one or two cells of a cell row, from x = 0
+        (`first`) rightwards: the summer's FV of the c x 2c rectangle of
+        cells x and x + 1, whose quadrants are the two cells' halves (cell x
+        = q0 + q2, cell x + 1 = q1 + q3), written as H[g, x + 1] and
+        H[g, x + 2]; or, `single`, a last odd cell x: the rectangle of cells
+        x - 1 and x, of which only cell x is written. A word a cycle.
+  i     checked requests on the grid (error 0, every quadrant bound a
+        multiple of c; the pooler sends no other), answered on `o` with
+        their FV, in order.
+
+Ordering: a request reads what the form items accepted before it wrote. A
+form item is not taken while a request's reads are under way; a request is
+not taken while a form item is offered or written.
+
+Cycles: a form item is taken, then its words written one a cycle, so one
+every 2 (single) or 3 (pair) cycles. A request, from its acceptance to its
+result's first valid cycle: 5 + sum over its quadrants of 2 * (rows / c)
+(the reads, two a cell row, then the address register, the read, the
+strip, the sum, the saturation), and the next request is taken on the cycle
+its predecessor's result is (`query_cycles` of model.integral). Legal: the
+CoreParams of pooling "integral" (a cell at most max_quadrant, fv_bits
+holding half a cell).
+"""
+
+from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.lib import data, memory, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .layouts import checked_layout, iv_form_layout, result_layout
+
+__all__ = ["IntegralVectorCalculator", "LATENCY"]
+
+LATENCY = 5                 # cycles of a request beyond its reads
+
+
+class IntegralVectorCalculator(wiring.Component):
+    """Integral vectors of cell rows in, feature vectors of on-grid requests out.
+
+    Members
+    -------
+    form : In(stream.Signature(iv_form_layout(params)))
+    i : In(stream.Signature(checked_layout(params, tag)))
+    o : Out(stream.Signature(result_layout(params, tag)))
+    """
+
+    def __init__(self, params, *, tag=unsigned(0)):
+        self.params, self._tag = params, tag
+        super().__init__({
+            "form": In(stream.Signature(iv_form_layout(params))),
+            "i": In(stream.Signature(checked_layout(params, tag))),
+            "o": Out(stream.Signature(result_layout(params, tag))),
+        })
+
+    def cycles_for(self, quadrant_rows):
+        """Cycles of a request whose quadrants have these rows (pixels)."""
+        return LATENCY + sum(2 * (rows // self.params.iv_cell) for rows in quadrant_rows)
+
+    def elaborate(self, platform):
+        m = Module()
+        p = self.params
+        k_fields, s_bits, cols = p.num_fields, p.iv_bits, p.iv_cols
+        shift = p.iv_cell.bit_length() - 1
+        slot_bits = p.iv_rows.bit_length() - 1
+        half_bits = (p.iv_cell ** 2 // 2).bit_length()   # a half cell's count, exact
+        entry = data.ArrayLayout(unsigned(s_bits), k_fields)
+        m.submodules.table = table = memory.Memory(shape=entry, depth=p.iv_rows * cols, init=[])
+        wr, rd = table.write_port(), table.read_port(transparent_for=())
+
+        def slot_base(row):
+            """Word of H[row, 1]: (row mod iv_rows) * iv_cols."""
+            return (row[:slot_bits] if slot_bits else 0) * cols
+
+        # -- formation: H[g, x + 1] = H[g, x] + cell(g, x), a word a cycle ------------
+        busy = Signal()                                # a request's reads are under way
+        pending = Signal()                             # a request taken, its result not out
+        cell = data.ArrayLayout(unsigned(half_bits + 1), k_fields)
+        now, later = Signal(cell), Signal(cell)        # the cell of the next word, the one after
+        writes = Signal(range(3))                      # words of the item still to write
+        waddr = Signal.like(wr.addr)
+        x_next = Signal(range(cols + 1))               # the next cell of the row
+        run = Signal(entry)                            # H of the word last written (0: none)
+        item = self.form.payload
+        m.d.comb += self.form.ready.eq(~busy & (writes == 0))
+        with m.If(self.form.valid & self.form.ready):
+            quarter = [item.sums[q * k_fields:(q + 1) * k_fields] for q in range(4)]
+            left = [quarter[0][k][:half_bits] + quarter[2][k][:half_bits] for k in range(k_fields)]
+            right = [quarter[1][k][:half_bits] + quarter[3][k][:half_bits]
+                     for k in range(k_fields)]
+            x = Mux(item.first, 0, x_next)
+            m.d.sync += [writes.eq(Mux(item.single, 1, 2)), waddr.eq(slot_base(item.row) + x),
+                         x_next.eq(x + Mux(item.single, 1, 2))]
+            with m.If(item.first):
+                m.d.sync += run.eq(0)
+            for k in range(k_fields):
+                m.d.sync += [now[k].eq(Mux(item.single, right[k], left[k])),
+                             later[k].eq(right[k])]
+        word = Signal(entry)
+        m.d.comb += [word[k].eq(run[k] + now[k]) for k in range(k_fields)]
+        m.d.comb += [wr.addr.eq(waddr), wr.data.eq(word), wr.en.eq(writes != 0)]
+        with m.If(writes != 0):
+            m.d.sync += [run.eq(word), now.eq(later), waddr.eq(waddr + 1),
+                         writes.eq(writes - 1)]
+
+        # -- requests: two corner reads a cell row, the strips summed ---------------
+        req = Signal(checked_layout(p, self._tag))
+        o_free = ~self.o.valid | self.o.ready
+        m.d.comb += self.i.ready.eq(~pending & o_free & (writes == 0) & ~self.form.valid)
+        q, phase = Signal(2), Signal()
+        row = Signal(p.row_bits + 1 - shift)           # the cell row read
+        base = Signal.like(rd.addr)                    # its word of H[row, 1]
+        top_base, bottom_base = Signal.like(rd.addr), Signal.like(rd.addr)
+        bounds = req.quadrants[q]
+        with m.If(self.i.valid & self.i.ready):
+            first = self.i.payload.quadrants
+            m.d.sync += [req.eq(self.i.payload), busy.eq(1), pending.eq(1), q.eq(0),
+                         phase.eq(0), row.eq(first[0].ra >> shift),
+                         base.eq(slot_base(first[0].ra >> shift)),
+                         top_base.eq(slot_base(first[0].ra >> shift)),
+                         bottom_base.eq(slot_base(first[2].ra >> shift))]
+
+        # stage 0: the address of H[row, xb] (phase 0) or H[row, xa] (phase 1)
+        meta = data.StructLayout({"valid": 1, "phase": 1, "zero": 1, "last": 1, "final": 1,
+                                  "q": 2})
+        m0 = Signal(meta)
+        xs = Mux(phase, bounds.ca, bounds.cb) >> shift
+        last = phase & (row + 1 == bounds.rb >> shift)
+        m.d.sync += [m0.valid.eq(busy), m0.phase.eq(phase), m0.zero.eq(xs == 0),
+                     m0.last.eq(last), m0.final.eq(last & (q == 3)), m0.q.eq(q),
+                     rd.addr.eq(base + xs - 1)]
+        next_base = Mux(base == (p.iv_rows - 1) * cols, 0, base + cols)
+        with m.If(busy):
+            m.d.sync += phase.eq(~phase)
+            with m.If(last):
+                # q0 -> q1 and q2 -> q3 read the same rows again; q1 -> q2 the bottom ones
+                m.d.sync += q.eq(q + 1)
+                with m.Switch(q):
+                    with m.Case(0):
+                        m.d.sync += [row.eq(req.quadrants[1].ra >> shift), base.eq(top_base)]
+                    with m.Case(1):
+                        m.d.sync += [row.eq(req.quadrants[2].ra >> shift), base.eq(bottom_base)]
+                    with m.Case(2):
+                        m.d.sync += [row.eq(req.quadrants[3].ra >> shift), base.eq(bottom_base)]
+                    with m.Case(3):
+                        m.d.sync += busy.eq(0)
+            with m.Elif(phase):
+                m.d.sync += [row.eq(row + 1), base.eq(next_base)]
+        # stage 1: the read
+        m1 = Signal(meta)
+        m.d.sync += m1.eq(m0)
+        # stage 2: H[row, xb] kept, then the strip (H[row, xb] - H[row, xa]) mod 2^S
+        value = Signal(entry)
+        m.d.comb += value.eq(Mux(m1.zero, 0, rd.data))
+        high, strip = Signal(entry), Signal(entry)
+        m2 = Signal(meta)
+        m.d.sync += m2.eq(m1)
+        with m.If(m1.valid & ~m1.phase):
+            m.d.sync += high.eq(value)
+        m.d.sync += [strip[k].eq(high[k] - value[k]) for k in range(k_fields)]
+        # stage 3: the quadrant's sum; stage 4: saturated into its quarter of the result
+        exact = (p.max_quadrant * p.max_quadrant).bit_length()
+        acc = Signal(data.ArrayLayout(unsigned(exact), k_fields))
+        total = Signal(data.ArrayLayout(unsigned(exact), k_fields))
+        m3 = Signal(meta)
+        m.d.comb += [total[k].eq(acc[k] + strip[k]) for k in range(k_fields)]
+        with m.If(m2.valid & m2.phase):
+            m.d.sync += [acc[k].eq(Mux(m2.last, 0, total[k])) for k in range(k_fields)]
+        done = Signal(data.ArrayLayout(unsigned(exact), k_fields))
+        m.d.sync += m3.eq(Mux(m2.valid & m2.phase, m2.as_value(), 0))
+        with m.If(m2.valid & m2.phase & m2.last):
+            m.d.sync += done.eq(total)
+        with m.If(m3.valid & m3.last):
+            for quadrant in range(4):
+                with m.If(m3.q == quadrant):
+                    m.d.sync += [self.o.payload.fv[quadrant * k_fields + k].eq(
+                        Mux(done[k] > p.fv_max, p.fv_max, done[k])) for k in range(k_fields)]
+        with m.If(m3.valid & m3.final):
+            m.d.sync += [self.o.valid.eq(1), pending.eq(0), self.o.payload.error.eq(0),
+                         self.o.payload.tag.eq(req.tag)]
+        with m.Elif(self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+        return m
