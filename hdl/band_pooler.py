@@ -26,13 +26,15 @@ the memory's latency (model.store.band_cycles gives them exactly for a
 memory without wait states). Legal: everything CoreParams allows.
 """
 
-from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .avalon import AvalonArbiter, avalon_master_signature
 from .band import PfvBand
-from .layouts import group_tag_layout, pfv_layout, pixel_tag_layout, request_layout, result_layout
+from .integral import IntegralVectorCalculator
+from .layouts import (checked_layout, group_tag_layout, pfv_layout, pixel_tag_layout,
+                      request_layout, result_layout)
 from .pfv_writer import PfvWriter, frame_state_signature
 from .requests import RequestChecker
 from .summation import QuadrantSummer
@@ -75,7 +77,9 @@ class BandPooler(wiring.Component):
         m.submodules.band = band = PfvBand(p)
         m.submodules.arbiter = arbiter = AvalonArbiter(p)
         m.submodules.check = check = RequestChecker(p, tag=self._tag)
-        m.submodules.summer = summer = QuadrantSummer(p, tag=self._tag, band_lines=p.band_lines)
+        integral = p.pooling == "integral"
+        summer_tag = self._summer_tag() if integral else self._tag
+        m.submodules.summer = summer = QuadrantSummer(p, tag=summer_tag, band_lines=p.band_lines)
         m.submodules.requests = requests = fifo.SyncFIFOBuffered(
             width=len(self.i.payload.as_value()), depth=p.request_depth)
 
@@ -84,7 +88,8 @@ class BandPooler(wiring.Component):
         wiring.connect(m, band.bus, arbiter.reader)
         wiring.connect(m, arbiter.bus, wiring.flipped(self.mem))
         wiring.connect(m, summer.rd, band.rd)
-        wiring.connect(m, summer.o, wiring.flipped(self.o))
+        if not integral:
+            wiring.connect(m, summer.o, wiring.flipped(self.o))
         m.d.comb += [requests.w_data.eq(self.i.payload), requests.w_en.eq(self.i.valid),
                      self.i.ready.eq(requests.w_rdy), self.level.eq(requests.level),
                      summer.lo.eq(band.lo), summer.lo_slot.eq(band.lo_slot),
@@ -101,8 +106,18 @@ class BandPooler(wiring.Component):
             return state, (ahead == 1) | (ahead == 2)
 
         self._check(m, requests, check, frame_of)
-        self._dispatch(m, check, summer, band, frame_of)
+        if integral:
+            self._dispatch_integral(m, check, summer, band, frame_of)
+        else:
+            self._dispatch(m, check, summer, band, frame_of)
         return m
+
+    def _summer_tag(self):
+        """The summer's tag with pooling "integral": a request's, or the cell
+        row and place of a formation rectangle (hdl.integral)."""
+        p = self.params
+        return data.StructLayout({"req": self._tag, "form": 1, "row": unsigned(p.row_bits),
+                                  "first": 1, "single": 1})
 
     def _check(self, m, requests, check, frame_of):
         """The head request waits for its rows of its frame, then is checked."""
@@ -144,4 +159,104 @@ class BandPooler(wiring.Component):
         with m.If(closing & quiet):
             m.d.sync += [closing.eq(0), self.groups.eq(self.groups + 1)]
         with m.If(ready & summer.i.ready & req.tag.last):
+            m.d.sync += closing.eq(1)
+
+    def _dispatch_integral(self, m, check, summer, band, frame_of):
+        """The address calculator of pooling "integral" (docs/spec.md section 5,
+        "Integral pooling"): the band moves as in `_dispatch`; a request on the
+        cell grid whose cell rows the ring does not hold has them formed by the
+        summer first, then goes to the calculator; every other request goes to
+        the summer. A route FIFO keeps the results in request order."""
+        p = self.params
+        shift, half = p.iv_cell.bit_length() - 1, p.iv_cell // 2
+        m.submodules.iv = iv = IntegralVectorCalculator(p, tag=self._tag)
+        m.submodules.route = route = fifo.SyncFIFO(width=1, depth=4)   # 1: the calculator
+        req = check.o.payload
+        top, bottom = req.quadrants[0].ra, req.quadrants[2].rb       # rows top..bottom-1
+        state, available = frame_of(self.groups)
+        closing = Signal()
+        quiet = ~summer.reading & band.idle
+        m.d.comb += [band.frame.rows.eq(state.rows), band.frame.width.eq(state.width),
+                     band.frame.complete.eq(state.complete), band.available.eq(available),
+                     band.buffer.eq(self.groups[0])]
+
+        good = check.o.valid & ~closing & (req.error == 0)
+        outside = good & ((top < band.lo) | (top > band.issued))
+        below = good & ~outside & (top > band.lo)
+        ready = check.o.valid & ~closing & ~outside & ~below & (
+            (req.error != 0) | (bottom <= band.filled))
+        grid = (req.error == 0) & ~Cat(*(
+            Cat(q.ra[:shift], q.rb[:shift], q.ca[:shift], q.cb[:shift]) for q in req.quadrants
+        )).any()
+        m.d.comb += [band.hold.eq(closing | outside),
+                     band.rebase.eq((closing | outside) & quiet),
+                     band.slide.eq(below & ~summer.reading),
+                     band.to.eq(Mux(closing, 0, top))]
+
+        # -- the cell rows in the ring: [max(f_lo, f_hi - iv_rows), f_hi) --------------
+        f_lo, f_hi = Signal(p.row_bits + 1), Signal(p.row_bits + 1)
+        forming, form_x = Signal(), Signal(p.col_bits + 1)
+        outstanding = Signal(range(8))                  # formation sums not yet taken
+        ga, gb = top >> shift, bottom >> shift
+        held_lo = Mux(f_hi > f_lo + p.iv_rows, f_hi - p.iv_rows, f_lo)
+        restart = (ga < held_lo) | (ga > f_hi)
+        wanted = ready & grid & ~forming
+        with m.If(wanted & restart):
+            m.d.sync += [f_lo.eq(ga), f_hi.eq(ga)]
+        with m.Elif(wanted & (f_hi < gb)):
+            m.d.sync += [forming.eq(1), form_x.eq(0)]
+        formed = wanted & ~restart & (f_hi >= gb) & (outstanding == 0)
+
+        # -- the summer: a formation rectangle, or a request off the grid -------------
+        cells = state.width >> shift
+        single = form_x + 1 == cells
+        ra, ca = f_hi << shift, (form_x - single) << shift       # a single: with its left cell
+        cm, cb = ca + p.iv_cell, ca + 2 * p.iv_cell
+        form_req = Signal(checked_layout(p, self._summer_tag()))
+        bounds = [(ra, ra + half, ca, cm), (ra, ra + half, cm, cb),
+                  (ra + half, ra + p.iv_cell, ca, cm), (ra + half, ra + p.iv_cell, cm, cb)]
+        for q, (qa, qb, qc, qd) in enumerate(bounds):
+            m.d.comb += [form_req.quadrants[q].ra.eq(qa), form_req.quadrants[q].rb.eq(qb),
+                         form_req.quadrants[q].ca.eq(qc), form_req.quadrants[q].cb.eq(qd)]
+        m.d.comb += [form_req.error.eq(0), form_req.tag.form.eq(1), form_req.tag.row.eq(f_hi),
+                     form_req.tag.first.eq(form_x == 0), form_req.tag.single.eq(single)]
+        plain = Signal(checked_layout(p, self._summer_tag()))
+        m.d.comb += [plain.quadrants.eq(req.quadrants), plain.error.eq(req.error),
+                     plain.tag.req.eq(req.tag)]
+        to_summer = ready & ~grid & route.w_rdy
+        to_iv = formed & route.w_rdy
+        m.d.comb += [summer.i.payload.eq(Mux(forming, form_req, plain)),
+                     summer.i.valid.eq(forming | to_summer),
+                     iv.i.payload.eq(req), iv.i.valid.eq(to_iv)]
+        sent = Signal()
+        m.d.comb += sent.eq((to_summer & ~forming & summer.i.ready) | (to_iv & iv.i.ready))
+        m.d.comb += [check.o.ready.eq(sent), route.w_data.eq(to_iv), route.w_en.eq(sent)]
+        with m.If(forming & summer.i.ready):
+            m.d.sync += form_x.eq(form_x + 2)
+            with m.If(form_x + 2 >= cells):            # the pair, or the single, ends the row
+                m.d.sync += [forming.eq(0), f_hi.eq(f_hi + 1)]
+        taken = iv.form.valid & iv.form.ready
+        m.d.sync += outstanding.eq(outstanding + (forming & summer.i.ready) - taken)
+
+        # -- results: formation sums to the calculator, the others in request order ----
+        out, head_iv = summer.o.payload, route.r_data[0]
+        is_form = out.tag.form
+        m.d.comb += [iv.form.payload.sums.eq(out.fv), iv.form.payload.row.eq(out.tag.row),
+                     iv.form.payload.first.eq(out.tag.first),
+                     iv.form.payload.single.eq(out.tag.single),
+                     iv.form.valid.eq(summer.o.valid & is_form)]
+        summer_ready = self.o.ready & route.r_rdy & ~head_iv
+        m.d.comb += [
+            summer.o.ready.eq(Mux(is_form, iv.form.ready, summer_ready)),
+            iv.o.ready.eq(self.o.ready & route.r_rdy & head_iv),
+            self.o.valid.eq(route.r_rdy & Mux(head_iv, iv.o.valid,
+                                              summer.o.valid & ~is_form)),
+            self.o.payload.fv.eq(Mux(head_iv, iv.o.payload.fv, out.fv)),
+            self.o.payload.error.eq(Mux(head_iv, iv.o.payload.error, out.error)),
+            self.o.payload.tag.eq(Mux(head_iv, iv.o.payload.tag, out.tag.req)),
+            route.r_en.eq(self.o.valid & self.o.ready),
+        ]
+        with m.If(closing & quiet):
+            m.d.sync += [closing.eq(0), self.groups.eq(self.groups + 1), f_lo.eq(0), f_hi.eq(0)]
+        with m.If(sent & req.tag.last):
             m.d.sync += closing.eq(1)

@@ -48,6 +48,9 @@ class FramePooler(wiring.Component):
     request_latency = 2 + RequestChecker.latency
 
     def __init__(self, params, *, tag=unsigned(0), init=None, size=(0, 0)):
+        if params.pooling != "summer":
+            raise ValueError(f"pooling = {params.pooling!r} is not supported by the FramePooler: "
+                             f"allowed 'summer' (integral vectors pool the band: BandPooler)")
         self.params = params
         self._tag, self._init, self._size = tag, init, size
         self._summer = QuadrantSummer(params, tag=tag)

@@ -10,7 +10,19 @@ import numpy as np
 
 from .pool import check_requests, pool_features, quadrants
 
-__all__ = ["group_results", "band_schedule", "request_cycles"]
+__all__ = ["group_results", "band_schedule", "request_cycles", "cell_aligned"]
+
+# the summer (docs/spec.md section 9): the cycles from the first one without
+# reads (`reading` low) to its result
+SUMMER_READ_TAIL = 1
+IV_LATENCY = 5              # the integral-vector calculator's (section 9): beside its reads
+
+
+def cell_aligned(rects, params):
+    """(N,) bool: every quadrant bound of the request a multiple of iv_cell
+    (section 5, "Integral pooling"; model.integral.on_grid adds the check)."""
+    bounds = quadrants(rects)
+    return (bounds.reshape(len(bounds), -1) % params.iv_cell == 0).all(axis=1)
 
 
 def group_results(frames, groups, params):
@@ -122,25 +134,82 @@ def band_schedule(rects, params, frame_shape, *, latency, start, lines_ready=Non
         while fetch.next_line < min(height, lo + p.band_lines):
             fetch.start_line(allowed)
 
-    results, accept, cycles = [], start, 0
+    engines = _Engines(p, frame_shape, start)
+    results = []
     for k, rect in enumerate(rects):
         if k:
-            free = accept + cycles                  # the summer takes the next request
-            reads_end = free - 1                    # first cycle without reads
-            visible = accept + 1                    # the request reaches the address calculator
+            visible = engines.dispatched + 1        # the request reaches the address calculator
+            reads_end = engines.reads_end           # first cycle without the summer's reads
             top, bottom = int(rect[0]), int(rect[2])
-            if codes[k]:
-                accept = free
-            else:
+            ready = visible
+            if not codes[k]:
                 if top < lo or top > fetch.started_before(visible):
                     fetch.cancel_from(visible)      # hold: no new line; wait till quiet; rebase
                     quiet = max(reads_end, fetch.idle_at, visible)
                     lo, fetch.next_line, fetch.filled_at = top, top, {}
                     fill(quiet + 1)
+                    ready = quiet + 1
                 elif top > lo:
                     lo = top                        # slide once the reads are done
-                    fill(max(reads_end, visible) + 1)
-                accept = max(free, fetch.filled_at[bottom])
-        cycles = request_cycles(rect, p, frame_shape)
-        results.append(accept + cycles)
+                    ready = max(reads_end, visible) + 1
+                    fill(ready)
+                ready = max(ready, fetch.filled_at[bottom])
+            results.append(engines.serve(rect, bool(codes[k]), ready))
+        else:
+            results.append(engines.first(rect))
     return results
+
+
+class _Engines:
+    """The summer and, with pooling "integral", the integral-vector calculator
+    behind the address calculator (hdl.band_pooler, hdl.integral): when each
+    takes a request, when its result is out (in request order, taken at once)."""
+
+    def __init__(self, params, frame_shape, start):
+        self.p, self.shape = params, frame_shape
+        self.s_free = self.out = self.dispatched = start
+        self.reads_end = start                      # the summer's
+        self.iv_free = self.iv_reads_end = self.iv_writes_end = start
+        self.f_lo = self.f_hi = 0                   # cell rows formed (hdl.band_pooler)
+        self.pair = request_cycles([0, 0, params.iv_cell - 1, 2 * params.iv_cell - 1], params)
+
+    def first(self, rect):
+        """The first request, taken by the summer on cycle `start`."""
+        return self._summer(rect, self.s_free)
+
+    def _summer(self, rect, ready):
+        cycles = request_cycles(rect, self.p, self.shape)
+        accept = max(ready, self.s_free)
+        self.dispatched, self.reads_end = accept, accept + cycles - SUMMER_READ_TAIL
+        self.out = self.s_free = max(accept + cycles, self.out + 1)
+        return self.out
+
+    def serve(self, rect, error, ready):
+        if self.p.pooling != "integral" or error or not cell_aligned([rect], self.p)[0]:
+            return self._summer(rect, ready)
+        c, ring = self.p.iv_cell, self.p.iv_rows
+        ga, gb = rect[0] // c, (rect[2] + 1) // c
+        t = ready
+        if ga < max(self.f_lo, self.f_hi - ring) or ga > self.f_hi:
+            self.f_lo = self.f_hi = ga
+            t += 1                                  # the ring starts again
+        formed = None
+        cells = self.shape[1] // c
+        while self.f_hi < gb:                       # form a cell row: its pairs, then its single
+            offer = t + 1
+            for n in range(-(-cells // 2)):
+                accept = max(offer, self.s_free)
+                done = accept + self.pair
+                taken = max(done, self.iv_reads_end, self.iv_writes_end)
+                words = 1 if 2 * n + 1 == cells else 2
+                self.iv_writes_end = taken + words + 1
+                self.s_free, self.reads_end = taken, done - SUMMER_READ_TAIL
+                offer = accept + 1
+                formed = taken + words + 1
+            self.f_hi += 1
+            t = accept + 1                          # the next row is decided a cycle later
+        accept = max(t if formed is None else formed, self.iv_free, self.iv_writes_end)
+        reads = sum(2 * ((rb - ra) // c) for ra, rb, _, _ in quadrants([rect])[0])
+        self.dispatched, self.iv_reads_end = accept, accept + reads + 1
+        self.out = self.iv_free = max(accept + IV_LATENCY + reads, self.out + 1)
+        return self.out
