@@ -3,7 +3,7 @@
 import numpy as np
 
 __all__ = ["TRAINING_IMAGES", "bundled_image", "training_images", "benchmark_frame", "to_grey",
-           "load_image", "crop"]
+           "load_image", "crop", "resize"]
 
 # Natural images (photographs, micrographs, textures, scans) for learning fields.
 TRAINING_IMAGES = ("camera", "astronaut", "coffee", "chelsea", "coins", "moon", "page",
@@ -49,6 +49,16 @@ def benchmark_frame(height=512, width=640):
     from skimage.color import rgb2gray
     grey = resize(rgb2gray(skimage.data.astronaut()), (height, width), anti_aliasing=True)
     return np.clip(np.round(grey * 255), 0, 255).astype(np.uint8)
+
+
+def resize(image, shape):
+    """An 8-bit grey image resampled to `shape` (rows, cols), anti-aliased when
+    it shrinks; the image itself if it has that shape."""
+    from skimage.transform import resize as _resize
+    if tuple(shape) == image.shape:
+        return image
+    out = _resize(image, shape, anti_aliasing=shape[0] < image.shape[0], preserve_range=True)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
 
 
 def load_image(name_or_path):

@@ -4,10 +4,13 @@ import time
 
 import numpy as np
 
+from ..hdl.classifier import Classifier
+from ..hdl.extractor import FeatureExtractor
 from ..model import (ActivationTable, QuantizedClassifier, default_dictionary, extract_pfv,
                      extract_pfv_packed)
 from ..model.exactness import disagreement
-from ..model.images import benchmark_frame, training_images
+from ..model.images import benchmark_frame, resize, training_images
+from ..model.integral import formation_cycles, on_grid, query_cycles
 from ..model.pool import sliding_windows
 from ..model.store import band_schedule, request_cycles
 from ..params import CoreParams
@@ -65,8 +68,9 @@ def bench_exactness(args):
 def bench_band(args):
     """Cycles of the band store for the detection pattern over a 640 x 512 frame,
     by R and memory latency (model.store.band_schedule, exact for a wait-free
-    memory), beside the peer: the summer alone, every line already inside."""
-    base = CoreParams()
+    memory), with the --pooling of the core, beside the peer: the summer
+    alone, every line already inside."""
+    base = CoreParams(pooling=args.pooling)
     shape = (base.max_height, base.max_width)
     rects = sliding_windows(shape, args.window, args.step)
     summer = int(sum(request_cycles(r, base) for r in rects))
@@ -80,7 +84,8 @@ def bench_band(args):
                 "band_lines": lines, "latency": latency, "cycles": cycles,
                 "stall_cycles": cycles - summer, "ratio_to_summer": round(cycles / summer, 5),
                 "band_m20k": -(-p.band_words * p.num_fields // 20480)}
-    return {"frame": f"{shape[1]}x{shape[0]}", "windows": len(rects),
+    return {"frame": f"{shape[1]}x{shape[0]}", "windows": len(rects), "pooling": base.pooling,
+            "on_grid": int(on_grid(rects, base).sum()),
             "window": f"{args.window}x{args.window} step {args.step}",
             "peer_summer_cycles": summer, "mem_burst": base.mem_burst,
             "mem_pending": base.mem_pending, "configs": rows}
@@ -100,19 +105,63 @@ def detection_load(shape, count, window=64, step=8):
     return rects[np.argsort(rects[:, 0], kind="stable")]
 
 
+# the paper's detection load: "at least 5 different scales (1.3, 1.2, 1, 0.8,
+# 0.6) of exhaustive object search with 8 pixels shift", 20,000 64 x 64 windows
+PAPER_SCALES = (1.3, 1.2, 1.0, 0.8, 0.6)
+
+
+def tile_spans(length, limit, window, step):
+    """[(start, stop)] of tiles at most `limit` long over 0..length that hold
+    every window of the `step` grid exactly once (a window at p lies in the
+    tile whose start s has s <= p <= stop - window): starts on the grid, each
+    tile taking the windows the last did not."""
+    spans, start = [], 0
+    last = (length - window) // step * step           # the last window's position
+    while True:
+        stop = min(start + limit, length)
+        spans.append((start, stop))
+        covered = start + (stop - start - window) // step * step
+        if covered >= last:
+            return spans
+        start = covered + step
+
+
+def pyramid_load(frame, params, scales=PAPER_SCALES, window=64, step=8):
+    """[(tile, rects)]: `frame` resized by each scale, cut into tiles the core
+    takes (at most max_height x max_width, `tile_spans`), and the window x
+    window requests of the step grid over the resized frame in the tile that
+    holds each, by top row; a scale whose frame holds no window is left out."""
+    load = []
+    for scale in scales:
+        shape = (int(round(frame.shape[0] * scale)), int(round(frame.shape[1] * scale)))
+        if min(shape) < window:
+            continue
+        image = resize(frame, shape)
+        for r0, r1 in tile_spans(shape[0], params.max_height, window, step):
+            for c0, c1 in tile_spans(shape[1], params.max_width, window, step):
+                load.append((image[r0:r1, c0:c1], sliding_windows((r1 - r0, c1 - c0),
+                                                                  window, step)))
+    return load
+
+
 def bench_core(args):
-    """One real frame and its detection requests through the whole emitted core."""
-    params = CoreParams()
+    """A detection load through the whole emitted core on one simulator,
+    every FV compared with the golden model: one real frame and its windows on
+    five offset grids (`grids`), or the paper's five-scale search (`pyramid`)."""
+    params = CoreParams(pooling=args.pooling)
     width, height = args.size
     frame = benchmark_frame(params.max_height, params.max_width)[:height, :width]
-    rects = detection_load(frame.shape, args.windows, args.window, args.step)
+    if args.workload == "grids":
+        load = [(frame, detection_load(frame.shape, args.windows, args.window, args.step))]
+    else:
+        load = pyramid_load(frame, params, window=args.window, step=args.step)
     rng = np.random.default_rng(0)
     lo, hi = params.coef_range
-    model = QuantizedClassifier(rng.integers(lo // 8, hi // 8, (params.num_classes,
-                                                              params.feature_len)),
-                                rng.integers(-1000, 1000, params.num_classes),
-                                np.arange(params.num_classes))
-    case = system_case(params, default_dictionary(), model, [frame], [rects])
+    rows = args.rows
+    model = QuantizedClassifier(rng.integers(lo // 8, hi // 8, (rows, params.feature_len)),
+                                rng.integers(-1000, 1000, rows), np.arange(rows))
+    case = system_case(params, default_dictionary(), model, [f for f, _ in load],
+                       [r for _, r in load])
     timing = MemoryTiming(latency=args.mem_latency)
     start = time.perf_counter()
     result = run_case(case, SystemBench(params, timing=timing), args.simulator)
@@ -122,12 +171,40 @@ def bench_core(args):
              if port == "video"]
     last = result.output_cycles["results"][-1]
     cycles = last - video[0] + 1
-    return {"simulator": args.simulator, "frame": f"{frame.shape[1]}x{frame.shape[0]}",
-            "windows": len(rects), "cycles_per_frame": cycles,
+    windows = sum(len(r) for _, r in load)
+    return {"simulator": args.simulator, "workload": args.workload, "pooling": params.pooling,
+            "frame": f"{frame.shape[1]}x{frame.shape[0]}", "frames": len(load),
+            "pixels": sum(f.size for f, _ in load), "windows": windows,
+            "class_rows": rows, "cycles_per_video_frame": cycles,
             "core_mhz_for_50hz": round(cycles * 50 / 1e6, 1),
-            "frame_rate_at_300mhz": round(300e6 / cycles, 2),
             "frame_delay_cycles": last - video[-1], "mismatches": mismatches,
             "avalon_violations": result.probes.get("violations"),
+            "cycles_by_stage": stage_cycles(params, load, rows),
             "mem_latency": args.mem_latency, "simulation_seconds": round(seconds, 1),
             "paper": "better than 10 Hz for 20,000 windows (summation and classification "
                      "up to 300 MHz), no frame delay"}
+
+
+def stage_cycles(params, load, rows):
+    """Where a load's cycles go, from the analytic models, each stage alone
+    (they overlap in the core): extraction at one pixel per C cycles, the PFV
+    words through external memory (written, and read back into the band once
+    each), summation (the summer's and the calculator's, with the cell rows
+    the calculator needs formed), classification (a FV per R * N + pipeline)."""
+    classify, extractor = Classifier(params).cycles_for(rows), FeatureExtractor(params)
+    extraction = summation = words = windows = 0
+    for image, rects in load:
+        height, width = image.shape
+        extraction += extractor.expected_cycles(width, height)
+        words += 2 * image.size
+        windows += len(rects)
+        if params.pooling == "integral":
+            grid = on_grid(rects, params, image.shape)
+            summation += sum(query_cycles(r, params) for r in rects[grid])
+            summation += sum(request_cycles(r, params, image.shape) for r in rects[~grid])
+            if grid.any():
+                summation += (height // params.iv_cell) * formation_cycles(width, params)
+        else:
+            summation += sum(request_cycles(r, params, image.shape) for r in rects)
+    return {"extraction": int(extraction), "memory_words": int(words),
+            "summation": int(summation), "classification": int(windows * classify)}

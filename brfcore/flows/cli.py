@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 
 from ..arguments import SIMULATORS, add_bench, dictionary, emit, size
-from ..params import CoreParams
+from ..params import POOLINGS, CoreParams
 
 __all__ = ["add_commands", "add_benches"]
 
@@ -243,11 +243,20 @@ def add_benches(benches):
                    help="R values to compare")
     b.add_argument("--latency", type=int, nargs="+", default=[20, 100],
                    help="memory read latencies (cycles)")
+    b.add_argument("--pooling", choices=POOLINGS, default="summer",
+                   help="how the core sums FVs (CoreParams.pooling)")
     _windows(b)
     b = add_bench(benches, "core", "the emitted core on a real frame with detection windows",
                   _bench("bench_core"))
     b.add_argument("--simulator", choices=SIMULATORS, default="verilator")
-    b.add_argument("--windows", type=int, default=20000, help="detection requests")
+    b.add_argument("--workload", choices=("grids", "pyramid"), default="grids",
+                   help="grids: one frame, --windows requests on five offset grids; "
+                        "pyramid: the paper's five scales, tiled to the core's frame")
+    b.add_argument("--pooling", choices=POOLINGS, default="summer",
+                   help="how the core sums FVs (CoreParams.pooling)")
+    b.add_argument("--rows", type=int, default=2,
+                   help="class-matrix rows in use (a detector: 2)")
+    b.add_argument("--windows", type=int, default=20000, help="grids: detection requests")
     b.add_argument("--size", type=size, default=(640, 512), help="frame WIDTHxHEIGHT")
     b.add_argument("--mem-latency", type=int, default=20, help="memory read latency")
     _windows(b)

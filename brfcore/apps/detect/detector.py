@@ -54,6 +54,7 @@ from ...driver import open_core
 from ...model import Dictionary, QuantizedClassifier
 from ...model.classify import scale_dot_product
 from ...model.fileformat import JsonFile, read_document
+from ...model.images import resize
 from ...model.pool import sliding_windows
 from ...params import CoreParams
 
@@ -227,14 +228,6 @@ class Detections:
         return len(self.scores)
 
 
-def _resize(image, shape):
-    from skimage.transform import resize
-    if tuple(shape) == image.shape:
-        return image
-    out = resize(image, shape, anti_aliasing=shape[0] < image.shape[0], preserve_range=True)
-    return np.clip(np.round(out), 0, 255).astype(np.uint8)
-
-
 @dataclass
 class _Plan:
     frames: list                # the frames sent, one per scale ("frames") or one
@@ -297,7 +290,7 @@ def margins(detector, likelihoods, areas=None):
 
 
 def _frames_of(image, plan):
-    return [_resize(image, fs) for fs in plan.frames]
+    return [resize(image, fs) for fs in plan.frames]
 
 
 def detect(core, detector, image, *, image_scale=1.0, mode="frames", threshold=None,
