@@ -11,7 +11,19 @@ dropped up to the next sof; the next frame is served normally.
 Items lag the pixels by D = L*X + L (L = W-1-A) raster positions: the item of
 pixel n - D leaves with pixel n, and the last D items (the bottom border) are
 flushed after eof, one per cycle, while the input waits. One pixel per cycle;
-latency 2 cycles from a pixel to its item. Legal: everything CoreParams allows.
+latency 3 cycles from a pixel to its item: the cycle it is taken (its column
+of the line buffers is read), the cycle the column comes out of the block RAM
+into a register, the cycle the window moves and the item is registered. Legal:
+everything CoreParams allows.
+
+Timing: the framing checks read registered flags (x == width - 1, x < W - 1,
+x == max_width, ... kept with the counters) rather than comparing the
+counters, and the block RAM's words go straight into a register. That
+register bounds the block on the ECP5: a DP16KD read without its output
+register (yosys never sets REGMODE=OUTREG) is 4.26 ns clock-to-output at
+speed 8, 5.1 ns with the shortest route to a flip-flop, so a block that reads
+its line buffers every cycle stays below 200 MHz there (about 175 MHz routed;
+the rest of the block routes above 200 MHz).
 """
 
 import enum
@@ -50,7 +62,7 @@ class TakePatch(wiring.Component):
         in progress.
     """
 
-    latency = 2
+    latency = 3
 
     def __init__(self, params):
         self.params = params
@@ -73,28 +85,52 @@ class TakePatch(wiring.Component):
         p = self.params
         w, lag = p.patch_size, p.patch_lag
 
+        # no_rw_check: a read and a write of the same word in one cycle are
+        # resolved by forwarding (below), so synthesis adds no collision logic
+        # between the block RAM and the register its words go to
         m.submodules.lines = lines = Memory(
-            shape=data.ArrayLayout(unsigned(p.pixel_bits), w - 1), depth=p.max_width, init=[])
+            shape=data.ArrayLayout(unsigned(p.pixel_bits), w - 1), depth=p.max_width, init=[],
+            attrs={"no_rw_check": 1})
         rd, wr = lines.read_port(), lines.write_port()
 
         state = Signal(_State)
         after_abort = Signal(_State)
         x = Signal(range(p.max_width + 1))
         y = Signal(range(p.max_height + 1))
-        width = Signal(range(p.max_width + 1))
         width_known = Signal()
-        height = Signal(range(p.max_height + 1))
         orow = Signal(range(p.max_height))
         ocol = Signal(range(p.max_width))
 
-        a_valid, a_emit, a_border = Signal(), Signal(), Signal()
-        a_pixel = Signal(p.pixel_bits)
-        a_x = Signal(range(p.max_width))
+        # the framing checks compare registers, never counters with counters: each
+        # flag below is the compare it names, kept with its counter (next values)
+        width_m2 = Signal(range(p.max_width + 1))   # width - 2 (mod), once width_known
+        height_m1 = Signal(range(p.max_height))     # height - 1, once eof is taken
+        x_full = Signal()                           # x == max_width
+        y_full = Signal()                           # y == max_height
+        x_small = Signal(init=1)                    # x < W - 1
+        y_small = Signal(init=1)                    # y < W - 1
+        x_end = Signal()                            # width_known & (x == width - 1)
+        ocol_end = Signal()                         # ocol == width - 1
+        orow_end = Signal()                         # orow == height - 1, a cycle late
+
+        # stage r: a pixel taken, its column being read; stage a: the column
+        # registered as the block RAM gives it (nothing between them)
+        lines_layout = data.ArrayLayout(unsigned(p.pixel_bits), w - 1)
+        r_valid, r_emit, r_border, r_fwd = Signal(), Signal(), Signal(), Signal()
+        r_pixel = Signal(p.pixel_bits, reset_less=True)
+        r_x = Signal(range(p.max_width), reset_less=True)
+        r_fwd_lines = Signal(lines_layout, reset_less=True)
+        a_valid, a_emit, a_border, a_fwd = Signal(), Signal(), Signal(), Signal()
+        a_pixel = Signal(p.pixel_bits, reset_less=True)
+        a_x = Signal(range(p.max_width), reset_less=True)
+        a_lines = Signal(lines_layout, reset_less=True)          # straight from the RAM
+        a_fwd_lines = Signal(lines_layout, reset_less=True)
         window = Signal(patch_layout(p))
 
         px, o, status = self.i.payload, self.o, self.status
         o_free = ~o.valid | o.ready
         a_free = ~a_valid | o_free
+        r_free = ~r_valid | a_free
         between = (state == _State.IDLE) | (state == _State.DISCARD)
         starting = between & px.sof
         framing = (state == _State.FRAME) | starting
@@ -102,49 +138,66 @@ class TakePatch(wiring.Component):
 
         # -- malformed input, in the order of model.video ----------------------
         early_sof = (state == _State.FRAME) & px.sof
-        too_large = (x >= p.max_width) | (y >= p.max_height)
-        too_small = (~width_known & (px.eof | (eol & (x + 1 < w)))) | (px.eof & (y + 1 < w))
-        wrong_eol = width_known & (eol != (x == width - 1))
+        too_large = x_full | y_full
+        too_small = (~width_known & (px.eof | (eol & x_small))) | (px.eof & y_small)
+        wrong_eol = width_known & (eol != x_end)
         fault_code = Signal(3)
         first_code(m, fault_code, [(early_sof, VideoError.EARLY_SOF),
                                    (too_large, VideoError.TOO_LARGE),
                                    (too_small, VideoError.TOO_SMALL),
                                    (wrong_eol, Const(VideoError.SHORT_LINE) + ~eol)])
-        faulty = fault_code != 0
+        faulty = early_sof | too_large | too_small | wrong_eol
 
         with m.If(framing):
-            m.d.comb += self.i.ready.eq(a_free & ~early_sof)
+            m.d.comb += self.i.ready.eq(r_free & ~early_sof)
         with m.Elif(between):
             m.d.comb += self.i.ready.eq(1)                      # stray pixels are dropped
         take = self.i.valid & self.i.ready & framing & ~faulty
-        fault = self.i.valid & framing & faulty & (early_sof | a_free)
+        fault = self.i.valid & framing & faulty & (early_sof | r_free)
         stray = self.i.valid & (state == _State.IDLE) & ~px.sof
 
         def restart(next_state):
             m.d.sync += [state.eq(next_state), x.eq(0), y.eq(0), width_known.eq(0),
-                         orow.eq(0), ocol.eq(0)]
+                         orow.eq(0), ocol.eq(0), x_full.eq(0), y_full.eq(0),
+                         x_small.eq(1), y_small.eq(1), x_end.eq(0), ocol_end.eq(0)]
 
         def count_error(code):
             m.d.sync += [status.errors.eq(status.errors + 1), status.last_error.eq(code)]
 
         # -- accept a pixel: read its column of the previous lines -------------
-        m.d.comb += [rd.addr.eq(x), rd.en.eq(take)]
+        # The read is enabled whenever stage r may load (its data then wait at
+        # the block RAM's output while r waits). A column written back in the
+        # cycle of the read is that of the pixel two before, in a frame of width
+        # 2: the read sees the old word, so the written one is forwarded.
+        # (a frame has width >= W >= 2 once width_known: x == width - 1 follows
+        # x == width - 2, never x == 0)
+        m.d.comb += [rd.addr.eq(x), rd.en.eq(r_free)]
         with m.If(take):
             m.d.sync += [
-                a_valid.eq(1), a_pixel.eq(px.pixel), a_x.eq(x),
-                a_border.eq(~((y >= w - 1) & (x >= w - 1))),
-                a_emit.eq((y > lag) | ((y == lag) & (x >= lag))),
+                r_valid.eq(1), r_pixel.eq(px.pixel), r_x.eq(x),
+                r_border.eq(x_small | y_small),
+                r_emit.eq((y > lag) | ((y == lag) & (x >= lag))),
+                r_fwd.eq(wr.en & (wr.addr == x)), r_fwd_lines.eq(wr.data),
             ]
             with m.If(starting):
                 m.d.sync += state.eq(_State.FRAME)
             with m.If(eol):
-                m.d.sync += [x.eq(0), y.eq(y + 1)]
+                m.d.sync += [x.eq(0), y.eq(y + 1), x_full.eq(0), x_small.eq(1), x_end.eq(0),
+                             y_full.eq(y == p.max_height - 1), y_small.eq(y < w - 2)]
                 with m.If(~width_known):
-                    m.d.sync += [width.eq(x + 1), width_known.eq(1)]
+                    m.d.sync += [width_m2.eq(x - 1), width_known.eq(1)]
             with m.Else():
-                m.d.sync += x.eq(x + 1)
+                m.d.sync += [x.eq(x + 1), x_full.eq(x == p.max_width - 1),
+                             x_small.eq(x < w - 2), x_end.eq(width_known & (x == width_m2))]
             with m.If(px.eof):
-                m.d.sync += [height.eq(y + 1), state.eq(_State.FLUSH)]
+                m.d.sync += [height_m1.eq(y), state.eq(_State.FLUSH)]
+        with m.Elif(r_valid & a_free):
+            m.d.sync += r_valid.eq(0)
+
+        with m.If(r_valid & a_free):
+            m.d.sync += [a_valid.eq(1), a_pixel.eq(r_pixel), a_x.eq(r_x), a_emit.eq(r_emit),
+                         a_border.eq(r_border), a_lines.eq(rd.data), a_fwd.eq(r_fwd),
+                         a_fwd_lines.eq(r_fwd_lines)]
         with m.Elif(a_valid & o_free):
             m.d.sync += a_valid.eq(0)
 
@@ -157,14 +210,18 @@ class TakePatch(wiring.Component):
             m.d.sync += state.eq(_State.DISCARD)
 
         # -- move the window, write the column back, emit the item -------------
-        column = Cat(*[rd.data[r] for r in range(w - 1)], a_pixel)
+        lines_in = Mux(a_fwd, a_fwd_lines, a_lines)
+        column = Cat(lines_in, a_pixel)
         column = data.View(data.ArrayLayout(unsigned(p.pixel_bits), w), column)
         shifted = Signal(patch_layout(p))
         for r in range(w):
             for c in range(w):
                 source = window[r * w + c + 1] if c < w - 1 else column[r]
                 m.d.comb += shifted[r * w + c].eq(source)
-        last_pixel = (orow == height - 1) & (ocol == width - 1)
+        # orow_end follows orow and height_m1 a cycle late: it is read in FLUSH
+        # only, at the last pixel, X >= 2 items after orow or height_m1 changed
+        m.d.sync += orow_end.eq(orow == height_m1)
+        last_pixel = orow_end & ocol_end
 
         def emit(patch, first=0, last=0, border=1, error=0):
             m.d.sync += [
@@ -175,10 +232,10 @@ class TakePatch(wiring.Component):
             ]
 
         def advance_output():
-            with m.If(ocol == width - 1):
-                m.d.sync += [ocol.eq(0), orow.eq(orow + 1)]
+            with m.If(ocol_end):
+                m.d.sync += [ocol.eq(0), orow.eq(orow + 1), ocol_end.eq(0)]
             with m.Else():
-                m.d.sync += ocol.eq(ocol + 1)
+                m.d.sync += [ocol.eq(ocol + 1), ocol_end.eq(ocol == width_m2)]
 
         loaded = Signal()
         with m.If(a_valid & o_free):
@@ -189,14 +246,14 @@ class TakePatch(wiring.Component):
                 emit(shifted.as_value() & ~a_border.replicate(len(shifted.as_value())),
                      first=(orow == 0) & (ocol == 0), border=a_border)
                 advance_output()
-        with m.Elif(~a_valid & o_free & (state == _State.FLUSH)):
+        with m.Elif(~r_valid & ~a_valid & o_free & (state == _State.FLUSH)):
             m.d.comb += loaded.eq(1)
             emit(0, last=last_pixel)
             advance_output()
             with m.If(last_pixel):
                 m.d.sync += status.frames.eq(status.frames + 1)
                 restart(_State.IDLE)
-        with m.Elif(~a_valid & o_free & (state == _State.ABORT)):
+        with m.Elif(~r_valid & ~a_valid & o_free & (state == _State.ABORT)):
             m.d.comb += loaded.eq(1)
             m.d.sync += [o.valid.eq(1), o.payload.eq(0), o.payload.tag.last.eq(1),
                          o.payload.tag.border.eq(1), o.payload.tag.error.eq(1)]
@@ -204,5 +261,5 @@ class TakePatch(wiring.Component):
         with m.If(~loaded & o.ready):
             m.d.sync += o.valid.eq(0)
 
-        m.d.comb += status.in_frame.eq(~between | a_valid)
+        m.d.comb += status.in_frame.eq(~between | r_valid | a_valid)
         return m

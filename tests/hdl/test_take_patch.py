@@ -48,6 +48,17 @@ def test_patch_sizes(w):
     _run(p, events, idle=0.2, backpressure=0.2, seed=w)
 
 
+@pytest.mark.parametrize("idle", [0.0, 0.3])
+def test_frames_two_pixels_wide(idle):
+    """W = 2, frames of width 2: a pixel's column is read in the cycle the
+    column of the pixel two before (the one above it) is written back."""
+    p = CoreParams(patch_size=2, max_width=20, max_height=16)
+    rng = np.random.default_rng(7)
+    events = [e for h in (6, 2, 5) for e in frame_events(_frame(rng, h, 2))]
+    case, _ = _run(p, events, idle=idle, backpressure=idle, seed=3)
+    assert case.probes["status.frames"] == 3
+
+
 def _cut(events, at):
     return events[:at] + events[at + 1:]
 
