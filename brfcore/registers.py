@@ -28,6 +28,7 @@ __all__ = ["Access", "Field", "Register", "Dim", "Window", "RegisterMap", "check
 
 REGISTER_SPAN = 0x100       # the registers live below this; the windows above
 WORD = 4
+READ_LATENCY = 3            # cycles from a read to its readdatavalid (pipelined)
 
 
 class Access(enum.Enum):
@@ -439,7 +440,8 @@ def render_markdown(params=None):
         "",
         f"Avalon-MM slave (`hdl.csr.ControlStatus`): 32-bit data, a word address of "
         f"{rmap.address_bits} bits ({rmap.span:#x} bytes), byte offsets below. Reads take "
-        "one cycle (readdatavalid the cycle after read) and never wait; a write that feeds "
+        f"{READ_LATENCY} cycles (readdatavalid {READ_LATENCY} cycles after read, one "
+        "read a cycle pipelined) and never wait; a write that feeds "
         "a stream waits (waitrequest) while the stream's previous item is not yet taken, "
         "it is never dropped. byteenable masks the bits of RW, W1C and PULSE registers; "
         "window writes take the whole word.",

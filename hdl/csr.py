@@ -29,10 +29,22 @@ Each load stream has one output register: a write that feeds it is taken at
 once when the register is empty (or being taken), and otherwise waits with
 `waitrequest` high until it is; no write is ever dropped. Reads never wait.
 
-Latency: `read_latency` = 1: readdata and readdatavalid are registered and
-valid the cycle after the cycle in which `read` is high (pipelined reads, one
-per cycle). A write takes effect on the edge that ends its cycle without
-waitrequest; a load leaves on its stream the cycle after.
+Latency: `read_latency` = 3: readdata and readdatavalid are registered and
+valid 3 cycles after the cycle in which `read` is high (pipelined reads, one
+per cycle). A read returns the words as they are in the cycle after it: a
+write in the cycle after a read is not seen by it, a write before it is. A
+write takes effect on the edge that ends its cycle without waitrequest; a
+load leaves on its stream the cycle after.
+
+Timing: a read goes through three registers: the address decoded into a flag
+per readable word (each of small fanout), then the OR of each group of
+READ_GROUP flagged words, then the OR of the groups into readdata; a read
+multiplexer of the ~460 words at the defaults (400 of them RESULT_FV) in one
+or two cycles is 5 to 6 LUT4 levels deep behind an address of that fanout,
+too slow for 200 MHz on the ECP5. The writes of registers never wait, so
+their enables are no function of waitrequest, and the class load register's
+payload follows the bus whenever the register is free (its enable is no
+address decode).
 
 byteenable masks the bits of RW, W1C and PULSE registers; window writes take
 the whole word. A soft reset clears the counters and flags and drops a
@@ -47,12 +59,14 @@ from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value, signed
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..registers import Access, Register, RegisterMap
+from ..registers import READ_LATENCY, Access, Register, RegisterMap
 from .layouts import (ClassLoadKind, TAG, class_load_layout, field_load_layout,
                       region_request_layout, region_result_layout, video_status_signature)
 from .video_input import frame_size_signature, video_input_status_signature
 
 __all__ = ["ControlStatus", "avalon_mm_signature", "control_signature", "core_status_signature"]
+
+READ_GROUP = 32         # words ORed in a read's second step
 
 
 def avalon_mm_signature(address_bits):
@@ -90,6 +104,14 @@ def core_status_signature(params):
 
 def _any(values):
     return Cat(*values).any() if values else Const(0)
+
+
+def _or_tree(values):
+    """The OR of `values`, as a balanced tree."""
+    values = list(values)
+    while len(values) > 1:
+        values = [a | b for a, b in zip(values[::2], values[1::2])] + values[len(values) & ~1:]
+    return values[0]
 
 
 def _pack(register, values):
@@ -131,7 +153,7 @@ class ControlStatus(wiring.Component):
         is high in the cycle a RESULT_POP write is taken, only.
     """
 
-    read_latency = 1
+    read_latency = READ_LATENCY
 
     def __init__(self, params):
         self.params = params
@@ -156,14 +178,6 @@ class ControlStatus(wiring.Component):
             return address == entry.offset // 4
         low = (entry.size // 4).bit_length() - 1
         return address[low:] == (entry.offset // 4) >> low
-
-    def _pattern(self, name):
-        """The Switch pattern (MSB first) of a register or window."""
-        entry, width = self.map[name], self.map.address_bits
-        if isinstance(entry, Register):
-            return entry.offset // 4
-        low = (entry.size // 4).bit_length() - 1
-        return format((entry.offset // 4) >> low, f"0{width - low}b") + "-" * low
 
     def _index(self, window, dim):
         """The address bits of index `dim` of a window."""
@@ -190,10 +204,11 @@ class ControlStatus(wiring.Component):
         p, rmap, bus = self.params, self.map, self.bus
         byte_mask = Cat(b.replicate(8) for b in bus.byteenable)
         masked = bus.writedata & byte_mask
-        accepted = bus.write & ~bus.waitrequest
 
         def written(name):
-            return accepted & self._hit(name)
+            """A write to a register other than a load stream's: never waits
+            (waitrequest is low at every such address), so not gated by it."""
+            return bus.write & self._hit(name)
 
         def bit(register, field):
             return masked[rmap.shift(register, field)]
@@ -244,23 +259,28 @@ class ControlStatus(wiring.Component):
             m.d.sync += [d_out.commit.eq(1), dirty.eq(0)]
 
         c_out = self.classes.payload
-        coef_want = bus.write & self._hit("CLASS_COEF")
-        bias_want, bias_bits = self._entry(m, "CLASS_BIAS", bus.write & self._hit("CLASS_BIAS"))
+        coef_hit, bias_hit = self._hit("CLASS_COEF"), self._hit("CLASS_BIAS")
+        coef_want = bus.write & coef_hit
+        bias_want, bias_bits = self._entry(m, "CLASS_BIAS", bus.write & bias_hit)
         rows_want = bus.write & self._hit("CLASS_ROWS")
         c_free = load_register(self.classes, [coef_want, bias_want, rows_want])
-        with m.If(coef_want & c_free):
-            m.d.sync += [c_out.kind.eq(ClassLoadKind.COEF),
-                         c_out.row.eq(self._index("CLASS_COEF", "row")),
-                         c_out.index.eq(self._index("CLASS_COEF", "index")),
-                         c_out.value.eq(bus.writedata[:p.coef_bits].as_signed())]
-        with m.If(bias_want & c_free):
-            m.d.sync += [c_out.kind.eq(ClassLoadKind.BIAS),
-                         c_out.row.eq(self._index("CLASS_BIAS", "row")), c_out.index.eq(0),
-                         c_out.value.eq(bias_bits.as_signed())]
-        with m.If(rows_want & c_free):
-            rows = rmap.field("CLASS_ROWS", "ROWS")
-            m.d.sync += [c_out.kind.eq(ClassLoadKind.ROWS), c_out.row.eq(0), c_out.index.eq(0),
-                         c_out.value.eq(bus.writedata[rows.lsb:rows.lsb + rows.width])]
+        # the payload follows the bus whenever the register is free (`valid`
+        # says whether it holds a load): its enable is no address decode
+        rows = rmap.field("CLASS_ROWS", "ROWS")
+        with m.If(c_free):
+            with m.If(coef_hit):
+                m.d.sync += [c_out.kind.eq(ClassLoadKind.COEF),
+                             c_out.row.eq(self._index("CLASS_COEF", "row")),
+                             c_out.index.eq(self._index("CLASS_COEF", "index")),
+                             c_out.value.eq(bus.writedata[:p.coef_bits].as_signed())]
+            with m.Elif(bias_hit):
+                m.d.sync += [c_out.kind.eq(ClassLoadKind.BIAS),
+                             c_out.row.eq(self._index("CLASS_BIAS", "row")), c_out.index.eq(0),
+                             c_out.value.eq(bias_bits.as_signed())]
+            with m.Else():
+                m.d.sync += [c_out.kind.eq(ClassLoadKind.ROWS), c_out.row.eq(0),
+                             c_out.index.eq(0),
+                             c_out.value.eq(bus.writedata[rows.lsb:rows.lsb + rows.width])]
 
         r_out = self.requests.payload
         push_want = bus.write & self._hit("REQUEST_PUSH") & bit("REQUEST_PUSH", "PUSH")
@@ -304,12 +324,13 @@ class ControlStatus(wiring.Component):
             m.d.sync += [request_errors.eq(0), overflows.eq(0), flags.eq(0),
                          self.requests.valid.eq(0)]
 
-        # -- reads ----------------------------------------------------------------
-        fv_index = self._index("RESULT_FV", "index")
-        lk_row = self._index("RESULT_LIKELIHOOD", "row")
+        # -- reads, in three registered steps: in the cycle of the read, a flag per
+        # readable word registers whether the address is that word's (a decode of
+        # small fanout per flag); in the next, each group of READ_GROUP words
+        # registers the OR of its words masked by their flags; in the next,
+        # readdata registers the OR of the groups (bits of unreadable words and
+        # addresses read 0) --------------------------------------------------------
         lk_window = rmap.window("RESULT_LIKELIHOOD")
-        likelihood = Signal(signed(32 * lk_window.words))
-        m.d.comb += likelihood.eq(Mux(lk_row < p.num_classes, held.likelihoods[lk_row], 0))
         sources = {
             "STATUS": {"BUSY": self.status.busy, "IN_FRAME": self.video.in_frame,
                        "DICT_READY": ~self.dictionary.valid,
@@ -332,29 +353,39 @@ class ControlStatus(wiring.Component):
                             "ERROR": held.tag.error, "LAST": held.tag.last,
                             "LABEL": held.label, "TAG": held.tag.tag},
         }
-        m.d.sync += bus.readdatavalid.eq(bus.read)
-        with m.If(bus.read):
-            with m.Switch(bus.address):
-                for reg in rmap.registers:
-                    with m.Case(self._pattern(reg.name)):
-                        if reg.access == Access.RW:
-                            value = stores[reg.name]
-                        elif reg.access in (Access.WO, Access.PULSE):
-                            value = Const(0, 32)
-                        elif reg.name.startswith("ID_"):
-                            value = Const(reg.reset, 32)
-                        else:
-                            value = _pack(reg, sources.pop(reg.name))
-                        m.d.sync += bus.readdata.eq(value)
-                with m.Case(self._pattern("RESULT_FV")):
-                    m.d.sync += bus.readdata.eq(
-                        Mux(fv_index < p.feature_len, held.fv[fv_index], 0))
-                with m.Case(self._pattern("RESULT_LIKELIHOOD")):
-                    m.d.sync += bus.readdata.eq(
-                        likelihood.word_select(self._word("RESULT_LIKELIHOOD"), 32)
-                        if lk_window.words > 1 else likelihood)
-                with m.Default():
-                    m.d.sync += bus.readdata.eq(0)
+        words = {}                          # the readable words: address, value
+        for reg in rmap.registers:
+            if reg.access == Access.RW:
+                words[reg.offset // 4] = stores[reg.name]
+            elif reg.name.startswith("ID_"):
+                words[reg.offset // 4] = Const(reg.reset, 32)
+            elif reg.access not in (Access.WO, Access.PULSE):
+                words[reg.offset // 4] = _pack(reg, sources.pop(reg.name))
+        fv_window = rmap.window("RESULT_FV")
+        for g in range(p.feature_len):
+            words[fv_window.offset // 4 + g] = held.fv[g]
+        for j in range(p.num_classes):
+            cl = Signal(signed(32 * lk_window.words), name=f"likelihood{j}")
+            m.d.comb += cl.eq(held.likelihoods[j])
+            for n in range(lk_window.words):
+                words[lk_window.address(j, word=n) // 4] = cl.word_select(n, 32)
+        decoded, grouped = Signal(), Signal()          # a read in steps 2 and 3
+        m.d.sync += [decoded.eq(bus.read), grouped.eq(decoded),
+                     bus.readdatavalid.eq(grouped)]
+        terms = []
+        for address, value in sorted(words.items()):
+            value = Value.cast(value)
+            selected = Signal(name=f"read_{address:x}")
+            m.d.sync += selected.eq(bus.address == address)
+            terms.append(value & selected.replicate(len(value)))
+        groups = []
+        for n in range(0, len(terms), READ_GROUP):
+            group = Signal(32, name=f"read_group{n // READ_GROUP}")
+            with m.If(decoded):
+                m.d.sync += group.eq(_or_tree(terms[n:n + READ_GROUP]))
+            groups.append(group)
+        with m.If(grouped):
+            m.d.sync += bus.readdata.eq(_or_tree(groups))
         if sources:
             raise ValueError(f"read sources for registers not in the map: {sorted(sources)}")
         return m

@@ -28,7 +28,7 @@ from ..model.core import FrameResult
 from ..model.pool import check_requests, fits_request_fields
 from ..model.store import group_results
 from ..programs import classifier_program, dictionary_program
-from ..registers import RegisterMap
+from ..registers import READ_LATENCY, RegisterMap
 from ..spec import MAGIC, RequestError
 from .cases import Case
 from .engine import BenchConfig
@@ -86,11 +86,12 @@ class SystemBench(wiring.Component):
                      video.endofpacket.eq(beat.eop), video.valid.eq(self.video.valid),
                      self.video.ready.eq(video.ready)]
 
-        # register accesses: reads answered a cycle later go through a FIFO that
-        # always has room for them
+        # register accesses: reads answered READ_LATENCY cycles later go through
+        # a FIFO that always has room for them (a read is issued only while the
+        # answers held and those in flight leave room)
         m.submodules.answers = answers = fifo.SyncFIFOBuffered(width=32, depth=8)
         access, bus = self.csr.payload, core.csr
-        room = answers.level < 5
+        room = answers.level < answers.depth - READ_LATENCY
         m.d.comb += [bus.address.eq(access.address), bus.writedata.eq(access.data),
                      bus.write.eq(self.csr.valid & access.write),
                      bus.read.eq(self.csr.valid & ~access.write & room),

@@ -36,6 +36,7 @@ from amaranth.vendor import IntelPlatform
 
 from ..hdl.classifier import class_matrix_init
 from ..hdl.layouts import coef_word_layout, pack
+from ..registers import READ_LATENCY
 
 __all__ = ["PIXEL_MHZ", "CORE_MHZ", "DEVICE", "FAMILY", "sdc_text", "qsf_text",
            "write_quartus_tree", "hw_tcl_text", "signature_ports", "write_mif", "read_mif",
@@ -384,13 +385,16 @@ class CoreProject(NamedTuple):
 def write_core_project(core, out_dir, *, dictionary, classifier=None, pixel_mhz=PIXEL_MHZ,
                        core_mhz=CORE_MHZ):
     """The Quartus tree of the IP core `core` (an hdl.core.Core) in `out_dir`,
-    its csr on readLatency 1 and its video sink on the pixel clock, with the
+    its csr a pipelined slave of variable latency (readdatavalid) with
+    READ_LATENCY reads pending and its video sink on the pixel clock, with the
     memory images in out_dir/mem, laid out for core.params (its macs): the
     dictionary, and the class matrix of `classifier` (a QuantizedClassifier;
     None: J rows of zeros, to be loaded at run time). Returns a CoreProject."""
     out = write_quartus_tree(core, out_dir, pixel_mhz=pixel_mhz, core_mhz=core_mhz,
                              clock_of={"video": "pixel"},
-                             properties={"csr": {"readLatency": 1}})
+                             properties={"csr": {"readLatency": 0,
+                                                     "maximumPendingReadTransactions":
+                                                     READ_LATENCY}})
     images = write_memory_images(out / "mem", core.params, dictionary=dictionary,
                                  classifier=classifier)
     return CoreProject(out, images, classifier)

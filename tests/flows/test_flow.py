@@ -16,6 +16,7 @@ from brfcore.flows.quartus import (CONSTRAINTS, classifier_images, hw_tcl_text, 
                                    write_memory_images, write_mif, write_quartus_tree)
 from brfcore.hdl.extractor import FeatureExtractor
 from brfcore.model import default_dictionary
+from brfcore.registers import READ_LATENCY
 from brfcore.model.classify import QuantizedClassifier
 
 from helpers import CORE_SMALL, random_classifier, random_dictionary
@@ -286,7 +287,9 @@ def test_core_project_holds_the_tree_and_the_classifier(tmp_path, rows):
     assert {p.name for p in images} == {f"brfcore_{s}.{e}" for s in
                                         ("dictionary", "coefs", "biases") for e in ("mif", "hex")}
     assert "set CORE_CLOCK_MHZ 200 }" in (out / "brfcore_core.sdc").read_text()
-    assert "readLatency" in (out / "brfcore_core_hw.tcl").read_text()
+    _, _, props = _parse_hw_tcl((out / "brfcore_core_hw.tcl").read_text())
+    assert props["csr", "readLatency"] == "0"         # readdatavalid: variable latency
+    assert props["csr", "maximumPendingReadTransactions"] == str(READ_LATENCY)
     for key, (words, width) in classifier_images(model, params).items():
         assert read_hex(out / "mem" / f"brfcore_{key}.hex") == words
         assert any(words) == (model is not None)

@@ -214,28 +214,33 @@ def test_rw_read_back_with_byteenable():
 def test_read_latency_and_pipelined_reads():
     names = ["ID_MAGIC", "ID_NUM_FIELDS", "SCRATCH", "FRAME_SIZE", "ID_VERSION", "STATUS"]
 
+    latency = ControlStatus.read_latency
+
     async def scenario(b):
         await b.write("SCRATCH", 0x12345678)
         assert await b.read("SCRATCH") == 0x12345678
         ctx, bus = b.ctx, b.dut.bus
-        await ctx.tick()
+        await ctx.tick().repeat(latency)
         out = []
-        for i in range(len(names) + 1):             # read i on cycle i, one per cycle
+        for i in range(len(names) + latency):       # read i on cycle i, one per cycle
             ctx.set(bus.read, i < len(names))
             if i < len(names):
                 ctx.set(bus.address, b.map.offset(names[i]) // 4)
             _, _, wait, rdv, rd = await ctx.tick().sample(bus.waitrequest, bus.readdatavalid,
                                                           bus.readdata)
             assert not wait
-            assert rdv == (i > 0), f"cycle {i}: readdatavalid is not one cycle after read"
+            assert rdv == (i >= latency), \
+                f"cycle {i}: readdatavalid is not {latency} cycles after read"
             if rdv:
                 out.append(rd)
+        ctx.set(bus.read, 0)
         b.reads += len(names)
         expected = [b.map.register(n).reset for n in names]
         expected[2] = 0x12345678
         assert out == expected
+    assert latency == 3
     bench = Bench(SMALL, seed=3).run(scenario)
-    assert bench.latencies and set(bench.latencies) == {1}
+    assert bench.latencies and set(bench.latencies) == {latency}
 
 
 # -- status, counters, W1C flags, soft reset -------------------------------------------------
@@ -333,6 +338,34 @@ def test_soft_reset_pulse(core_counters_restart):
         assert await b.read("SCRATCH") == 0xA5A5A5A5    # registers stay
         assert await b.read("CONTROL") == 1
     Bench(SMALL, seed=5).run(scenario)
+
+
+def test_reads_between_writes():
+    """A read returns the words of the cycle after it: a write in the cycle
+    after a read is not seen by it, a write in the cycle before is; reads and
+    writes one per cycle."""
+    async def scenario(b):
+        ctx, bus = b.ctx, b.dut.bus
+        scratch = b.map.offset("SCRATCH") // 4
+        await b.write("SCRATCH", 1)
+        out = []
+        # cycle 0: read, 1: write 2, 2: read, 3: write 3, 4: read, 5: write 4, then idle
+        for i in range(6 + ControlStatus.read_latency):
+            ctx.set(bus.address, scratch)
+            ctx.set(bus.read, i in (0, 2, 4))
+            ctx.set(bus.write, i in (1, 3, 5))
+            ctx.set(bus.writedata, 2 + i // 2)
+            _, _, wait, rdv, rd = await ctx.tick().sample(bus.waitrequest, bus.readdatavalid,
+                                                          bus.readdata)
+            assert not wait
+            if rdv:
+                out.append(rd)
+            ctx.set(bus.read, 0)
+            ctx.set(bus.write, 0)
+        b.reads += 3
+        assert out == [1, 2, 3]
+        assert await b.read("SCRATCH") == 4
+    Bench(SMALL, seed=16).run(scenario)
 
 
 # -- the load streams ------------------------------------------------------------------------
