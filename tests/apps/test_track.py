@@ -231,7 +231,9 @@ def test_search_radius_in_frame_or_grid_pixels():
 
 def test_refusals():
     with pytest.raises(ValueError, match="no box"):
-        Tracker(np.zeros((0, 4)))
+        track_sequence([np.zeros((40, 40), np.uint8)], np.zeros((0, 4)))
+    with pytest.raises(ValueError, match="side below 1 pixel"):
+        Tracker([[0, 0, 0.5, 10]])
     with pytest.raises(ValueError, match="class row each"):
         Tracker([[0, 0, 10, 10]] * 3, params=CoreParams(num_classes=2))
     with pytest.raises(ValueError, match="window = 15 must be even"):
@@ -263,17 +265,30 @@ def test_refusals():
         tracker.update(np.zeros((40, 40), np.uint8))
 
 
-def test_regions_that_do_not_fit_one_frame_are_refused():
+def test_regions_fill_sheets_of_one_core_call():
+    """A region larger than the core's frame is refused; regions that do not
+    fit one frame fill more frames (sheets) of the same core call: twenty
+    targets of the default five hypotheses on the paper's 640 x 512 core."""
     params = CoreParams(max_width=64, max_height=64, num_classes=4)
     tracker = Tracker([[10, 10, 16, 16]] * 3, params=params, config=TrackerConfig(hypotheses=1))
-    with pytest.raises(ValueError, match=r"max_width|up to 64 x 64"):
+    with pytest.raises(ValueError, match=r"does not fit the core's frame \(64 x 64"):
         tracker.start(np.zeros((120, 160), np.uint8))
-    # twenty targets of the default hypotheses do not fit the paper's core frame
     boxes = [[10 + 30 * (n % 5), 10 + 30 * (n // 5), 16, 16] for n in range(20)]
-    tracker = Tracker(boxes, params=CoreParams(num_classes=256))
-    with pytest.raises(ValueError, match=rf"the 20 targets' {20 * tracker.config.hypotheses} "
-                                         r"regions .* up to 640 x 512 \(fewer hypotheses"):
-        tracker.start(np.zeros((240, 320), np.uint8))
+    params = CoreParams(num_fields=8, num_classes=100)
+    tracker = Tracker(boxes, params=params, dictionary=learned_dictionary(params))
+    step = tracker.plan(np.zeros((240, 320), np.uint8))
+    assert len(step.plans) == 100 and len(step.frames) == len(step.requests) > 1
+    assert all(f.shape[0] <= 512 and f.shape[1] <= 640 for f in step.frames)
+    sheets = [plan.sheet for _, plan in step.plans]
+    assert sheets == sorted(sheets) and sheets[-1] == len(step.frames) - 1
+    for (_, plan), n in zip(step.plans, sheets):             # each region where it was put
+        (r, c), (h, w) = plan.at, plan.tile.shape
+        assert np.array_equal(step.frames[n][r:r + h, c:c + w], plan.tile)
+    # the requests of each sheet, in the order of its regions, inside the sheet
+    assert sum(len(r) for r in step.requests) == sum(len(p.offsets) for _, p in step.plans)
+    for frame, rects in zip(step.frames, step.requests):
+        assert (rects >= 0).all() and (rects[:, 2] < frame.shape[0]).all()
+        assert (rects[:, 3] < frame.shape[1]).all()
 
 
 def test_track_command_writes_boxes_and_frames(tmp_path, one_target, capsys):
@@ -331,11 +346,11 @@ def test_simulated_core_gives_the_model_boxes(one_target):
         tracker = Tracker(box, backend=backend, params=SIM, dictionary=dictionary,
                           config=SIM_CONFIG)
         boxes = [tracker.start(clip[0]), tracker.update(clip[1])]
-        runs[backend] = (np.array(boxes), tracker.targets[0].w.copy(), tracker.mosaic_shape,
+        runs[backend] = (np.array(boxes), tracker.targets[0].w.copy(), tracker.sheet_shapes,
                          tracker.requests_per_frame)
     (bm, wm, sm, nm), (ba, wa, sa, na) = runs["model"], runs["amaranth"]
     assert np.array_equal(bm, ba) and np.array_equal(wm, wa)
-    assert sm == sa and sm[0] <= 32 and sm[1] <= 32 and nm == na > 20
+    assert sm == sa and len(sm) == 1 and sm[0][0] <= 32 and sm[0][1] <= 32 and nm == na > 20
 
 
 def test_normalized_scores_agree_on_core_and_host(one_target):

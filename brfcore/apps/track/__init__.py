@@ -2,8 +2,8 @@
 tracker (tracker.py), `brfcore track` (cli.py) and `brfcore bench tracking`
 (bench.py)."""
 
-from .tracker import (TargetState, Tracker, TrackerConfig, box_centres, default_track_params,
-                      track_sequence)
+from .tracker import (TargetState, Tracker, TrackerConfig, TrackStep, box_centres,
+                      default_track_params, resample_region, track_sequence)
 
-__all__ = ["TargetState", "Tracker", "TrackerConfig", "box_centres", "default_track_params",
-           "track_sequence"]
+__all__ = ["TargetState", "Tracker", "TrackerConfig", "TrackStep", "box_centres",
+           "default_track_params", "resample_region", "track_sequence"]

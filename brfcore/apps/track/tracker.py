@@ -100,8 +100,8 @@ from ...model.classify import scale_dot_product
 from ...model.images import to_grey
 from ...params import CoreParams
 
-__all__ = ["TrackerConfig", "Tracker", "TargetState", "track_sequence", "cluster_detections",
-           "fit_svm", "hyperplane_projection", "resample_region", "default_track_params",
+__all__ = ["TrackerConfig", "Tracker", "TargetState", "TrackStep", "track_sequence",
+           "cluster_detections", "fit_svm", "hyperplane_projection", "resample_region", "default_track_params",
            "box_centres", "BACKGROUND_SHIFTS", "HYPOTHESIS_SHIFTS"]
 
 # the hypotheses' starts: the given box shifted by (dx, dy) frame pixels
@@ -347,6 +347,7 @@ class TargetState:
     components: int = 0                  # mixture components the AIC chose, last frame
     rejected: int = 0                    # trainings rejected so far
     trained: int = 0                     # trainings accepted so far
+    frames: int = 0                      # frames seen since its start (0: the start's)
     memory: tuple = None                 # the first frame's samples (standardized), weights
     recent: list = None                  # the last accepted trainings' samples (history)
 
@@ -358,14 +359,19 @@ class TargetState:
 
 @dataclass
 class _Frame:
-    """One core call's result and each of its FVs' divisor (_lengths)."""
-    result: object
+    """The core's answers to one step (its frames' results joined, in the
+    order of its targets' requests), each FV's divisor (_lengths) and the
+    likelihood column of the step's first class row."""
+    fvs: np.ndarray
+    likelihoods: np.ndarray
     lengths: np.ndarray
+    step: object
+    column: int
 
     def features(self, rows):
         """The FVs of `rows` as the SVM sees them (before standardization):
         as counted, or scaled to unit length (normalize)."""
-        return self.result.fvs[rows].astype(np.float64) / self.lengths[rows, None]
+        return self.fvs[rows].astype(np.float64) / self.lengths[rows, None]
 
 
 @dataclass
@@ -376,7 +382,25 @@ class _Plan:
     search: np.ndarray                   # (N,) bool: scored for detection
     background: np.ndarray               # (N,) bool: on the background grid
     anchor: tuple                        # (r, c) of the anchor window in the tile
-    at: tuple = (0, 0)                   # tile's top-left in the mosaic
+    at: tuple = (0, 0)                   # tile's top-left in its mosaic frame
+    sheet: int = 0                       # the mosaic frame it is in
+
+
+@dataclass
+class TrackStep:
+    """What one frame of tracking asks of the core, and what its answer needs.
+
+    frames, requests: the core frames (the mosaic sheets) and, one per frame,
+    their (N, 4) requests; coefs, bias, scales: a class row per hypothesis
+    (its trained hyperplane quantized, zeros until trained) and its scale.
+    Tracker.plan() makes it, Tracker.finish() takes the core's answer."""
+    image: np.ndarray                    # the grey video frame
+    plans: list
+    frames: list
+    requests: list
+    coefs: np.ndarray
+    bias: np.ndarray
+    scales: np.ndarray
 
 
 class Tracker:
@@ -389,44 +413,70 @@ class Tracker:
     `core` may be an opened driver (its dictionary loaded) instead of a
     backend name; `params` (default default_track_params) and `dictionary`
     (default: the embedded one) build it otherwise.
+
+    Targets come and go: add() starts targets (they train on the next frame
+    stepped, their first), remove() ends them. A scheduler that serves
+    several functions in one core call (brfcore.apps.system) uses the two
+    halves of a step: plan(frame) gives the core frames, requests and class
+    rows; finish(step, results, column) takes the core's answers, the
+    tracker's class rows at columns column.. of the likelihoods.
+    `max_rows`: the class rows the tracker may use (default num_classes).
     """
 
-    def __init__(self, boxes, *, backend="model", params=None, dictionary=None, core=None,
-                 config=TrackerConfig(), scores="core"):
-        boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
-        if len(boxes) == 0:
-            raise ValueError("no box to track: give at least one x,y,w,h")
-        if (boxes[:, 2:] < 1).any():
-            raise ValueError(f"a box has a side below 1 pixel: {boxes.tolist()}")
+    def __init__(self, boxes=(), *, backend="model", params=None, dictionary=None, core=None,
+                 config=TrackerConfig(), scores="core", max_rows=None):
+        boxes = _check_boxes(boxes)
         if scores not in ("core", "host"):
             raise ValueError(f"scores = {scores!r}: allowed 'core' or 'host'")
         self.config, self.scores = config, scores
-        n = config.hypotheses
-        shifts = np.array(HYPOTHESIS_SHIFTS[:n] * len(boxes), np.float64)
-        hypotheses = np.repeat(boxes, n, axis=0)
-        hypotheses[:, :2] += shifts
         if core is None:
+            n = config.hypotheses
             params = default_track_params(len(boxes), n) if params is None else params
             core = open_core(backend, params)
             if dictionary is None:
                 dictionary = default_dictionary()
             core.load_dictionary(dictionary)
         self.core, self.params = core, core.params
-        if scores == "core" and len(hypotheses) > self.params.num_classes:
-            raise ValueError(f"{len(boxes)} targets of {n} hypotheses need a class row each: "
-                             f"the core has num_classes = {self.params.num_classes}")
+        self.max_rows = self.params.num_classes if max_rows is None else max_rows
         if config.window // 2 > self.params.max_quadrant:
             raise ValueError(f"window = {config.window} needs max_quadrant >= "
                              f"{config.window // 2}, the core has {self.params.max_quadrant}")
-        win = config.window
         # hypothesis k of target t is targets[t * hypotheses + k]
-        self.targets = [TargetState(box.copy(), (win / box[3], win / box[2]))
-                        for box in hypotheses]
+        self.targets = []
+        self.add(boxes)
         self.frame_index = -1
-        self.mosaic_shape = None
+        self.sheet_shapes = []
         self.requests_per_frame = 0
         self.process_calls = 0
-        self.classifier_scales = None
+
+    def add(self, boxes):
+        """Start targets at `boxes` (x, y, w, h each): their hypotheses train
+        on the next frame stepped (their first)."""
+        boxes = _check_boxes(boxes)
+        n, win = self.config.hypotheses, self.config.window
+        rows = len(self.targets) + n * len(boxes)
+        if self.scores == "core" and rows > self.max_rows:
+            raise ValueError(f"{rows // n} targets of {n} hypotheses need a class row each: "
+                             f"the core has {self.max_rows} for the tracker (num_classes = "
+                             f"{self.params.num_classes})")
+        hypotheses = np.repeat(boxes, n, axis=0)
+        hypotheses[:, :2] += np.array(HYPOTHESIS_SHIFTS[:n] * len(boxes),
+                                      np.float64).reshape(-1, 2)
+        self.targets += [TargetState(box.copy(), (win / box[3], win / box[2]))
+                         for box in hypotheses]
+
+    def move(self, t, centre):
+        """Put target t's hypotheses around `centre` (x, y), shifted as at its
+        start, found, their classifiers kept (a track resumed elsewhere)."""
+        n = self.config.hypotheses
+        for k, h in enumerate(self.targets[t * n:(t + 1) * n]):
+            h.box[:2] = np.asarray(centre, np.float64) - h.box[2:] / 2 + HYPOTHESIS_SHIFTS[k]
+            h.lost = False
+
+    def remove(self, indices):
+        """End the targets of `indices` (into boxes); the others keep their order."""
+        n, gone = self.config.hypotheses, set(int(t) for t in np.ravel(indices))
+        self.targets = [h for j, h in enumerate(self.targets) if j // n not in gone]
 
     # geometry ---------------------------------------------------------------------------------
     def _units(self, target):
@@ -484,31 +534,31 @@ class Tracker:
         return _Plan(tile[top:bottom, left:right], offsets, search[ok], background[ok],
                      (anchor[0] - top, anchor[1] - left))
 
-    def _mosaic(self, plans):
-        """Pack the regions in shelves into one frame the core takes."""
+    def _mosaics(self, plans):
+        """Pack the regions in shelves into frames the core takes: the sheets
+        of one core call, a new one when a region would pass max_height."""
         p = self.params
-        x = y = shelf = width = 0
+        sizes = [[0, 0]]                          # (rows, cols) of each sheet
+        x = y = shelf = 0
         for plan in plans:
             h, w = plan.tile.shape
-            if w > p.max_width:
-                raise ValueError(f"a target's region of {w} x {h} pixels is wider than the "
-                                 f"core's frame ({p.max_width} = max_width)")
+            if w > p.max_width or h > p.max_height:
+                raise ValueError(f"a target's region of {w} x {h} pixels does not fit the "
+                                 f"core's frame ({p.max_width} x {p.max_height} = max_width "
+                                 f"x max_height)")
             if x + w > p.max_width:
                 x, y, shelf = 0, y + shelf, 0
-            plan.at = (y, x)
-            x, shelf, width = x + w, max(shelf, h), max(width, x + w)
-        height = y + shelf
-        if height > p.max_height:
-            n = self.config.hypotheses
-            raise ValueError(f"the {len(plans) // n} targets' {len(plans)} regions ({n} "
-                             f"hypotheses each) need a {width} x {height} frame: the core "
-                             f"takes up to {p.max_width} x {p.max_height} (fewer hypotheses "
-                             f"or targets fit)")
-        mosaic = np.zeros((height, width), np.uint8)
+            if y + h > p.max_height:
+                sizes.append([0, 0])
+                x = y = shelf = 0
+            plan.at, plan.sheet = (y, x), len(sizes) - 1
+            x, shelf = x + w, max(shelf, h)
+            sizes[-1] = [max(sizes[-1][0], y + h), max(sizes[-1][1], x)]
+        sheets = [np.zeros(size, np.uint8) for size in sizes]
         for plan in plans:
             (r, c), (h, w) = plan.at, plan.tile.shape
-            mosaic[r:r + h, c:c + w] = plan.tile
-        return mosaic
+            sheets[plan.sheet][r:r + h, c:c + w] = plan.tile
+        return sheets
 
     def _requests(self, plan):
         r = plan.at[0] + plan.anchor[0] + plan.offsets[:, 0]
@@ -517,10 +567,11 @@ class Tracker:
         return np.stack([r, c, r + s, c + s], 1).astype(np.int64)
 
     # classifier --------------------------------------------------------------------------------
-    def _class_matrix(self):
-        """One row per target (zeros until trained) and each row's scale."""
+    def _class_rows(self):
+        """One row per hypothesis (zeros until trained): coefs, bias and each
+        row's scale."""
         p = self.params
-        rows = max(2, len(self.targets))
+        rows = len(self.targets)
         coefs = np.zeros((rows, p.feature_len), np.int64)
         bias = np.zeros(rows, np.int64)
         scales = np.ones(rows)
@@ -537,7 +588,7 @@ class Tracker:
             coefs[j] = np.clip(np.round(w * scale), -c_hi - 1, c_hi)
             bias[j] = np.clip(np.round(b * scale), -b_hi - 1, b_hi)
             scales[j] = scale
-        return QuantizedClassifier(coefs, bias, np.arange(rows)), scales
+        return coefs, bias, scales
 
     def _lengths(self, fvs):
         """Each FV's divisor: its length (L2, at least 1) with normalize, else 1."""
@@ -551,51 +602,79 @@ class Tracker:
         if self.scores == "host":
             x = (frame.features(rows) - target.mean) / target.std
             return x @ target.w + target.b
-        scale = self.classifier_scales[j]
-        value = frame.result.likelihoods[rows, j] / scale
+        scale = frame.step.scales[j]
+        value = frame.likelihoods[rows, frame.column + j] / scale
         if not self.config.normalize:
             return value
         # the core's likelihood is C.FV + B: its dot product over the FV's length, plus b
-        bias = self.core.classifier.bias[j] / scale
+        bias = frame.step.bias[j] / scale
         return scale_dot_product(value, bias, frame.lengths[rows])
 
     # one frame ---------------------------------------------------------------------------------
-    def _step(self, frame, first):
-        from threadpoolctl import threadpool_limits
-        with threadpool_limits(1):              # small linear algebra: threads only cost
-            return self._step_one(_grey(frame), first)
+    def plan(self, frame):
+        """The core's work for video frame `frame`: a TrackStep (no frame and
+        no request without targets)."""
+        image = _grey(frame)
+        plans = [self._plan(image, t) for t in self.targets]
+        sheets = self._mosaics(plans) if plans else []
+        requests = [[] for _ in sheets]
+        for plan in plans:
+            requests[plan.sheet].append(self._requests(plan))
+        coefs, bias, scales = self._class_rows()
+        return TrackStep(image, list(zip(self.targets, plans)), sheets,
+                         [np.concatenate(r) for r in requests], coefs, bias, scales)
 
-    def _step_one(self, frame, first):
-        plans = [self._plan(frame, t) for t in self.targets]
-        mosaic = self._mosaic(plans)
-        rects = [self._requests(plan) for plan in plans]
-        spans = np.cumsum([0] + [len(r) for r in rects])
-        classifier, self.classifier_scales = self._class_matrix()
-        self.core.load_classifier(classifier)
-        result = self.core.process([mosaic], [np.concatenate(rects)])[0]
-        self.process_calls += 1
-        self.mosaic_shape, self.requests_per_frame = mosaic.shape, int(spans[-1])
-        if result.errors.any():
-            bad = int(np.flatnonzero(result.errors)[0])
-            raise RuntimeError(f"the core refused request {bad}: error {result.errors[bad]}")
-        frame = _Frame(result, self._lengths(result.fvs))
-        for j, (target, plan) in enumerate(zip(self.targets, plans)):
+    def finish(self, step, results, column=0):
+        """Detect and train on the core's answers to `step`: `results` (a
+        FrameResult per frame of step.frames) with the step's class rows at
+        likelihood columns column, column + 1, ... The new boxes (T, 4)."""
+        if len(results) != len(step.frames):
+            raise ValueError(f"{len(results)} results for the step's {len(step.frames)} frames")
+        for n, result in enumerate(results):
+            if result.errors.any():
+                bad = int(np.flatnonzero(result.errors)[0])
+                raise RuntimeError(f"the core refused request {bad} of tracking frame {n}: "
+                                   f"error {result.errors[bad]}")
+        fvs = np.concatenate([r.fvs for r in results]) if results else np.zeros((0, 0))
+        likelihoods = np.concatenate([r.likelihoods for r in results]) if results else None
+        frame = _Frame(fvs, likelihoods, self._lengths(fvs), step, column)
+        spans = np.cumsum([0] + [len(plan.offsets) for _, plan in step.plans])
+        for j, (target, plan) in enumerate(step.plans):
             rows = np.arange(spans[j], spans[j + 1])
-            if first:
+            if target.frames == 0:
                 self._train(target, plan, frame, rows, (0.0, 0.0), first=True)
-                continue
-            found = self._detect(j, target, plan, frame, rows)
-            if found is not None and self._trains_now(j):
-                self._train(target, plan, frame, rows, found, first=False)
+            else:
+                found = self._detect(j, target, plan, frame, rows)
+                if found is not None and self._trains_now(j, target):
+                    self._train(target, plan, frame, rows, found, first=False)
+            target.frames += 1
         self._resync()
         return self.boxes
 
-    def _trains_now(self, j):
-        """Whether class row j trains on this frame: every train_every-th frame,
-        hypothesis k of a target train_stagger * k frames before hypothesis 0."""
+    def _step(self, frame):
+        """One frame on its own: its step, the class rows loaded (at least
+        two), one core call, its answers."""
+        from threadpoolctl import threadpool_limits
+        with threadpool_limits(1):              # small linear algebra: threads only cost
+            step = self.plan(frame)
+            rows = max(2, len(step.bias))
+            coefs = np.zeros((rows, self.params.feature_len), np.int64)
+            bias = np.zeros(rows, np.int64)
+            coefs[:len(step.bias)], bias[:len(step.bias)] = step.coefs, step.bias
+            self.core.load_classifier(QuantizedClassifier(coefs, bias, np.arange(rows)))
+            results = self.core.process(step.frames, step.requests)
+            self.process_calls += 1
+            self.sheet_shapes = [f.shape for f in step.frames]
+            self.requests_per_frame = sum(len(r) for r in step.requests)
+            return self.finish(step, results)
+
+    def _trains_now(self, j, target):
+        """Whether class row j (`target`) trains on this frame: every
+        train_every-th frame since its start, hypothesis k of a target
+        train_stagger * k frames before hypothesis 0."""
         c = self.config
         k = j % c.hypotheses
-        return (self.frame_index + k * c.train_stagger) % c.train_every == 0
+        return (target.frames + k * c.train_stagger) % c.train_every == 0
 
     def _hypotheses(self):
         """(T, hypotheses, 4) boxes and each target's median centre (T, 2) (x, y):
@@ -603,7 +682,7 @@ class Tracker:
         stayed where the target was), of all of them when none was found."""
         n = self.config.hypotheses
         boxes = np.array([t.box for t in self.targets]).reshape(-1, n, 4)
-        found = ~np.array([t.lost for t in self.targets]).reshape(-1, n)
+        found = ~np.array([t.lost for t in self.targets], bool).reshape(-1, n)
         found[~found.any(axis=1)] = True
         centres = box_centres(boxes)
         median = np.array([np.median(c[f], axis=0) for c, f in zip(centres, found)])
@@ -706,6 +785,8 @@ class Tracker:
     @property
     def boxes(self):
         """(T, 4): each target's box, at its hypotheses' median centre."""
+        if not self.targets:
+            return np.zeros((0, 4))
         if self.config.hypotheses == 1:      # the box itself, not centre - size / 2
             return np.array([t.box for t in self.targets])
         boxes, median = self._hypotheses()
@@ -715,7 +796,8 @@ class Tracker:
     @property
     def lost(self):
         """(T,): a target is lost when most of its hypotheses are."""
-        lost = np.array([t.lost for t in self.targets]).reshape(-1, self.config.hypotheses)
+        lost = np.array([t.lost for t in self.targets], bool).reshape(-1,
+                                                                     self.config.hypotheses)
         return lost.mean(axis=1) > 0.5
 
     def start(self, frame):
@@ -727,14 +809,22 @@ class Tracker:
                 raise ValueError(f"box {box.tolist()} has its centre outside the "
                                  f"{shape[1]} x {shape[0]} frame")
         self.frame_index = 0
-        return self._step(frame, first=True)
+        return self._step(frame)
 
     def update(self, frame):
         """Detect and train on the next frame; the new boxes (T, 4)."""
         if self.frame_index < 0:
             raise RuntimeError("start() the tracker on the first frame before update()")
         self.frame_index += 1
-        return self._step(frame, first=False)
+        return self._step(frame)
+
+
+def _check_boxes(boxes):
+    """Boxes (x, y, w, h) as an (N, 4) float array, each side at least 1."""
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+    if not np.isfinite(boxes).all() or (boxes[:, 2:] < 1).any():
+        raise ValueError(f"a box has a side below 1 pixel or is not finite: {boxes.tolist()}")
+    return boxes
 
 
 def box_centres(boxes):
@@ -751,6 +841,8 @@ def track_sequence(frames, boxes, *, progress=None, **options):
     """Track `boxes` (T, 4) given on the first of `frames` (an iterable);
     returns (boxes (F, T, 4), lost (F, T) bool). `progress(n)` is called after
     each frame; `options` go to Tracker."""
+    if not len(_check_boxes(boxes)):
+        raise ValueError("no box to track: give at least one x,y,w,h")
     tracker, out, lost = None, [], []
     for n, frame in enumerate(frames):
         if tracker is None:
