@@ -58,9 +58,9 @@ from ...model.images import resize
 from ...model.pool import sliding_windows
 from ...params import CoreParams
 
-__all__ = ["Detector", "Detections", "DETECTOR_FORMAT", "APPENDIX_SCALES", "MODES",
-           "scale_plan", "margins", "detect", "detect_many", "non_maximum_suppression",
-           "default_detector"]
+__all__ = ["Detector", "Detections", "DetectionStep", "DETECTOR_FORMAT", "APPENDIX_SCALES",
+           "MODES", "scale_plan", "margins", "detection_step", "detections_of", "detect",
+           "detect_many", "non_maximum_suppression", "default_detector"]
 
 DETECTOR_FORMAT = "brfcore-detector"
 DETECTOR_VERSION = 1
@@ -289,8 +289,55 @@ def margins(detector, likelihoods, areas=None):
     return scale_dot_product(raw, b, np.asarray(areas, float))
 
 
-def _frames_of(image, plan):
-    return [resize(image, fs) for fs in plan.frames]
+@dataclass
+class DetectionStep:
+    """What detection in one image asks of the core: the resized `frames`
+    and, one per frame, their (N, 4) `requests` (detection_step), with the
+    plan that maps the answers back to the image (detections_of)."""
+    frames: list
+    requests: list
+    plan: _Plan
+    mode: str
+
+
+def detection_step(detector, image, *, image_scale=1.0, mode="frames"):
+    """The core frames and requests of `detector` in a 2-D uint8 image."""
+    image = np.asarray(image)
+    if image.ndim != 2 or image.dtype != np.uint8:
+        raise ValueError(f"an image must be 2-D uint8 (grey), not {image.shape} "
+                         f"{image.dtype}")
+    plan = scale_plan(image.shape, detector, image_scale=image_scale, mode=mode)
+    return DetectionStep([resize(image, fs) for fs in plan.frames], plan.requests, plan, mode)
+
+
+def detections_of(detector, step, results, *, threshold=None, nms=True, column=0,
+                  return_windows=False):
+    """The Detections of a DetectionStep from the core's answers (a
+    FrameResult per frame): margins from the likelihoods of the detector's
+    two class rows at columns column, column + 1, kept from `threshold`
+    (default: the detector's) up, overlaps suppressed (nms). With
+    return_windows, also (margins, boxes, scales, FVs or None) of every window."""
+    threshold = detector.threshold if threshold is None else threshold
+    plan = step.plan
+    if len(results) != len(step.frames):
+        raise ValueError(f"{len(results)} results for the step's {len(step.frames)} frames")
+    score = np.concatenate([
+        margins(detector, r.likelihoods[:, column:column + 2],
+                None if step.mode == "frames" else a)
+        for r, a in zip(results, plan.areas)]) if results else np.zeros(0)
+    errors = np.concatenate([r.errors for r in results]) if results else np.zeros(0, int)
+    score[errors != 0] = -np.inf
+    boxes = np.concatenate(plan.boxes) if plan.boxes else np.zeros((0, 4))
+    scales = np.concatenate(plan.scales) if plan.scales else np.zeros(0)
+    hits = np.flatnonzero((score >= threshold) & (errors == 0))
+    order = hits[np.argsort(-score[hits], kind="stable")]
+    if nms and len(order):
+        order = order[non_maximum_suppression(boxes[order], score[order], detector.overlap)]
+    found = Detections(np.round(boxes[order]).astype(np.int64), score[order], scales[order])
+    if not return_windows:
+        return found
+    fvs = np.concatenate([r.fvs for r in results]) if results else None
+    return found, (score, boxes, scales, fvs)
 
 
 def detect(core, detector, image, *, image_scale=1.0, mode="frames", threshold=None,
@@ -310,34 +357,15 @@ def detect(core, detector, image, *, image_scale=1.0, mode="frames", threshold=N
 def detect_many(core, detector, images, *, image_scale=1.0, mode="frames", threshold=None,
                 nms=True, return_windows=False, want_fv=False):
     """detect() of each image; one process() call per image."""
-    threshold = detector.threshold if threshold is None else threshold
     out = []
     for image in images:
-        image = np.asarray(image)
-        if image.ndim != 2 or image.dtype != np.uint8:
-            raise ValueError(f"an image must be 2-D uint8 (grey), not {image.shape} "
-                             f"{image.dtype}")
-        plan = scale_plan(image.shape, detector, image_scale=image_scale, mode=mode)
-        frames = _frames_of(image, plan)
-        results = core.process(frames, plan.requests, want_fv=want_fv)
-        score = np.concatenate([
-            margins(detector, r.likelihoods, None if mode == "frames" else a)
-            for r, a in zip(results, plan.areas)]) if results else np.zeros(0)
-        errors = np.concatenate([r.errors for r in results])
-        score[errors != 0] = -np.inf
-        boxes = np.concatenate(plan.boxes)
-        scales = np.concatenate(plan.scales)
-        hits = np.flatnonzero((score >= threshold) & (errors == 0))
-        order = hits[np.argsort(-score[hits], kind="stable")]
-        if nms and len(order):
-            order = order[non_maximum_suppression(boxes[order], score[order],
-                                                  detector.overlap)]
-        found = Detections(np.round(boxes[order]).astype(np.int64), score[order], scales[order])
-        if return_windows:
-            fvs = np.concatenate([r.fvs for r in results]) if want_fv else None
-            out.append((found, (score, boxes, scales, fvs)))
-        else:
-            out.append(found)
+        step = detection_step(detector, image, image_scale=image_scale, mode=mode)
+        results = core.process(step.frames, step.requests, want_fv=want_fv)
+        found = detections_of(detector, step, results, threshold=threshold, nms=nms,
+                              return_windows=return_windows)
+        if return_windows and not want_fv:
+            found = (found[0], found[1][:3] + (None,))
+        out.append(found)
     return out
 
 
