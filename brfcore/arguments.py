@@ -8,13 +8,15 @@ each application's `cli` module define `add_commands(subparsers)` and
 
 import argparse
 import json
+import sys
+import time
 
 from .driver import BACKENDS
 from .model import Dictionary, default_dictionary
 from .sim import SIMULATORS
 
 __all__ = ["BACKENDS", "SIMULATORS", "size", "dictionary", "emit", "add_bench",
-           "add_sequences"]
+           "add_sequences", "Progress"]
 
 
 def size(text):
@@ -60,3 +62,21 @@ def add_sequences(b, default):
                    help=f"the sequences under --data (default: {default})")
     b.add_argument("--backend", default="model", choices=BACKENDS,
                    help="the driver backend")
+
+
+class Progress:
+    """A plain progress line on stderr: `label`, frames done of all, the rate."""
+
+    def __init__(self, label, total, stream=None):
+        self.label, self.total, self.start = label, total, time.perf_counter()
+        self.stream = sys.stderr if stream is None else stream     # the stderr of now
+
+    def __call__(self, done):
+        rate = done / max(1e-9, time.perf_counter() - self.start)
+        width = 30
+        filled = int(width * done / self.total) if self.total else width
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/"
+                          f"{self.total} frames, {rate:.1f} fps")
+        if done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()

@@ -4,13 +4,11 @@ The tracker and the benchmark are imported when a command runs (lazy
 imports: they keep `brfcore --help` fast)."""
 
 import argparse
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
-from ...arguments import BACKENDS, add_bench, add_sequences
+from ...arguments import BACKENDS, Progress, add_bench, add_sequences
 from ..media import DEFAULT_FPS, VideoWriter, read_frames, source_fps
 
 __all__ = ["add_commands", "add_benches", "parse_box", "write_boxes"]
@@ -56,24 +54,6 @@ def _annotate(frame, boxes, lost):
     return rgb
 
 
-class _Progress:
-    """A plain progress line on stderr: frames done of all, and the rate."""
-
-    def __init__(self, total, stream=None):
-        self.total, self.start = total, time.perf_counter()
-        self.stream = sys.stderr if stream is None else stream     # the stderr of now
-
-    def __call__(self, done):
-        rate = done / max(1e-9, time.perf_counter() - self.start)
-        width = 30
-        filled = int(width * done / self.total) if self.total else width
-        self.stream.write(f"\rtrack [{'#' * filled}{'.' * (width - filled)}] {done}/"
-                          f"{self.total} frames, {rate:.1f} fps")
-        if done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def cmd_track(args):
     from .tracker import Tracker, TrackerConfig, default_track_params
     count, frames = read_frames(args.source)
@@ -92,7 +72,7 @@ def cmd_track(args):
     video = None
     if args.video_out:
         video = VideoWriter(args.video_out, args.fps or source_fps(args.source))
-    progress = None if args.quiet else _Progress(count)
+    progress = None if args.quiet else Progress("track", count)
     tracker, boxes, lost = None, [], []
     try:
         for n, frame in enumerate(frames):
