@@ -1,5 +1,5 @@
 """The `brfcore` command: learn, extract, simulate, emit Verilog, build the
-Quartus tree, benchmark, detect, track, demo.
+Quartus tree, benchmark, detect, track, run the vision system, demo.
 
 This module only assembles the parser: the core's own commands
 (brfcore.flows.cli) and each application's (brfcore.apps.*.cli) declare
@@ -13,12 +13,13 @@ import sys
 from .apps.classify import cli as classify_cli
 from .apps.demo import cli as demo_cli
 from .apps.detect import cli as detect_cli
+from .apps.system import cli as system_cli
 from .apps.track import cli as track_cli
 from .flows import cli as flows_cli
 
 __all__ = ["HOOKS", "parser", "main"]
 
-HOOKS = (flows_cli, classify_cli, detect_cli, track_cli, demo_cli)
+HOOKS = (flows_cli, classify_cli, detect_cli, track_cli, system_cli, demo_cli)
 
 
 def parser():

@@ -24,7 +24,7 @@ LAYERS = [
     ("flows", ["brfcore.flows"]),
     ("application support", ["brfcore.apps", "brfcore.apps.media"]),
     ("applications", ["brfcore.apps.classify", "brfcore.apps.detect", "brfcore.apps.track"]),
-    ("composed applications", ["brfcore.apps.demo"]),
+    ("composed applications", ["brfcore.apps.demo", "brfcore.apps.system"]),
     ("cli", ["brfcore.cli", "brfcore.__main__"]),
 ]
 # packages of one rank that must not import each other

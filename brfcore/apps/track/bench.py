@@ -8,7 +8,7 @@ frame `first` and runs through frame `last`.
 
 Trackers: "brfcore" (brfcore.apps.track's Tracker on the driver, backend
 "model" by default), OpenCV's "mil", "kcf", "csrt" and "mosse"
-(opencv-contrib-python-headless, the `bench` extra: reported under "missing"
+(opencv-contrib-python-headless, a dependency: reported under "missing"
 if it is not installed), and "miltrack_published" (the stored runs, each
 scored, the scores averaged over the runs; no fps: they were not run here).
 
@@ -74,7 +74,8 @@ TRACKERS = ("brfcore",) + PEERS + ("miltrack_published",)
 METRICS = ("cle", "precision20", "coverage", "success50", "fps")
 START_SHIFTS = ((0, 0), (1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1))
 MISSING_OPENCV = ("opencv-contrib-python-headless is not installed (the MIL, KCF, CSRT and "
-                  "MOSSE trackers): pip install 'brfcore[bench]'")
+                  "MOSSE trackers; a dependency of brfcore): pip install "
+                  "opencv-contrib-python-headless")
 
 
 def score(boxes, gt):
