@@ -39,7 +39,8 @@ class RegionClassifier(wiring.Component):
 
     model: the class matrix the classifier holds after configuration
     (Classifier); params.macs its multiply-accumulate units.
-    config_domain: the domain of the classifier's row count R (Classifier).
+    config_domain: the domain of the classifier's row count R and of its loads
+    under way (Classifier).
     """
 
     def __init__(self, params, *, tag=unsigned(0), model=None, store="frame", init=None,

@@ -190,7 +190,8 @@ def stage_cycles(params, load, rows):
     (they overlap in the core): extraction at one pixel per C cycles, the PFV
     words through external memory (written, and read back into the band once
     each), summation (the summer's and the calculator's, with the cell rows
-    the calculator needs formed), classification (a FV per R * N + pipeline)."""
+    the calculator needs formed), classification (a FV per R * N + 8 + S cycles,
+    Classifier.cycles_for)."""
     classify, extractor = Classifier(params).cycles_for(rows), FeatureExtractor(params)
     extraction = summation = words = windows = 0
     for image, rects in load:

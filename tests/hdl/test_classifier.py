@@ -4,7 +4,9 @@
 
 import numpy as np
 import pytest
-from amaranth.hdl import unsigned
+from amaranth.hdl import ClockDomain, ClockSignal, Module, ResetInserter, ResetSignal, unsigned
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In
 
 from brfcore import CoreParams
 from brfcore.hdl.classifier import Classifier
@@ -158,7 +160,7 @@ def test_default_params_extremes():
     fv_max = np.full(p.feature_len, p.fv_max)
     case, dut, result = _run(p, [fv_max, np.zeros(p.feature_len, int)], model=model,
                              backpressure=0.3, seed=1)
-    assert (p.macs, p.mac_groups, dut.cycles_per_fv) == (20, 20, 204)
+    assert (p.macs, p.mac_groups, dut.cycles_per_fv, dut.capture_cycles) == (20, 20, 215, 5)
     assert int(case.results[0][0].min()) == b_lo + c_lo * 400 * p.fv_max
     assert -(1 << p.likelihood_bits - 1) <= b_lo + c_lo * 400 * p.fv_max < \
         -(1 << p.likelihood_bits - 2)
@@ -175,6 +177,27 @@ def test_parameter_sweep(k, j, macs, rows):
     program = _fvs(p, rng, 6) + [_random_model(p, max(1, rows - 1), rng)] + _fvs(p, rng, 4)
     _run(p, program, model=_random_model(p, rows, rng), idle=0.3,
          backpressure=0.3, seed=k + j)
+
+
+def test_rows_a_cycle_apart():
+    """macs = G (N = 1): a row's likelihood every cycle, so the compare of row
+    j + 1 comes before row j's decision; equal rows next to each other (the
+    first wins) and a larger row right after the best."""
+    p = CoreParams(num_fields=2, num_classes=4, macs=8)
+    rng = np.random.default_rng(8)
+    lo, hi = p.coef_range
+    g = p.feature_len
+    high = rng.integers(1, hi + 1, g)
+    coefs = np.stack([rng.integers(lo, 0, g), high, high, rng.integers(lo, 0, g)])
+    ties = QuantizedClassifier(coefs, np.array([5, 9, 9, 5]), np.arange(4))
+    rising = QuantizedClassifier(np.stack([high - k for k in (3, 2, 1, 0)]).clip(lo, hi),
+                                 np.array([0, 1, 2, 3]), np.arange(4))
+    zero, full = np.zeros(g, int), np.full(g, p.fv_max)
+    program = [ties, zero, full] + _fvs(p, rng, 4) + [rising, zero, full] + _fvs(p, rng, 4)
+    case, dut, _ = _run(p, program, idle=0.2, backpressure=0.3, seed=8)
+    assert p.mac_groups == 1
+    assert [label for _, label in case.results[:2]] == [1, 1]
+    assert [label for _, label in case.results[6:8]] == [3, 3]
 
 
 def test_reload_between_fvs():
@@ -226,36 +249,126 @@ def test_trained_classifier_loaded_at_run_time(classes):
     assert len(set(got)) > 1
 
 
-@pytest.mark.parametrize("k, j, macs, rows", [(5, 10, None, 10), (5, 10, 20, 2), (3, 4, 12, 4),
-                                              (3, 4, 1, 3), (2, 1, 3, 1), (2, 2, None, 2)])
-def test_cycle_model(k, j, macs, rows):
-    """FVs back to back, output always ready: one FV every R * N + 4 cycles."""
+@pytest.mark.parametrize("k, j, macs, rows, pipeline, capture", [
+    (5, 10, None, 10, 15, 1), (5, 10, 20, 2, 15, 1), (3, 4, 12, 4, 15, 1), (3, 4, 1, 3, 12, 1),
+    (2, 1, 3, 1, 14, 1), (2, 2, None, 2, 14, 1), (4, 2, 16, 2, 15, 1), (5, 2, 17, 2, 15, 1),
+    (25, 2, 50, 2, 16, 2)])
+def test_cycle_model(k, j, macs, rows, pipeline, capture):
+    """FVs back to back, output always ready: one FV every R * N + 8 + S
+    cycles, S the dot product's stages: 1 + ceil((ceil(log2 macs) - 1) / 2)
+    within the bit planes (none for macs = 1) and ceil(log2 fv_bits) = 4
+    across them (macs = 1: 4; 2: 5; 3..8: 6; 9..32: 7; 33..64: 8), each FV
+    transferred `capture` cycles after it
+    starts (ceil(N / max(1, 1024 // (macs * fv_bits))): its copy's cycles)."""
     p = CoreParams(num_fields=k, num_classes=j, macs=macs)
     rng = np.random.default_rng(k * j)
     n = 6
     case, dut, result = _run(p, _fvs(p, rng, n), model=_random_model(p, rows, rng))
     assert p.macs == (min(20, 4 * k) if macs is None else macs)     # default: 20, at most G
     per = dut.cycles_per_fv
-    assert per == rows * -(-4 * k // p.macs) + 4
-    assert result.input_cycles == [f * per for f in range(n)]
+    assert per == rows * -(-4 * k // p.macs) + pipeline
+    assert dut.capture_cycles == capture
+    assert result.input_cycles == [f * per + capture for f in range(n)]
     assert result.output_cycles["o"] == [f * per + dut.latency for f in range(n)]
     assert result.cycles == dut.expected_cycles(n)
 
 
+@pytest.mark.parametrize("macs, load_stages", [(3, 6), (1, 7), (8, 4)])
 @pytest.mark.parametrize("loads", [1, 2, 5])
-def test_load_timing(loads):
-    """A load waits while a FV is read (R * N cycles after it is taken), loads
-    follow each other every two cycles, the next FV waits for the output and
-    for the two cycles that write the last load."""
-    p = CoreParams(num_fields=2, num_classes=3, macs=3)
+def test_load_timing(loads, macs, load_stages):
+    """A load waits while a FV is read (from its start, one cycle before it is
+    transferred here, to its last read R * N + 1 cycles later), loads follow
+    each other every two cycles, the next FV waits for the output and for
+    the ceil(log2 N) + 4 stages of the last load (G = 8: N = 3, 8, 1)."""
+    p = CoreParams(num_fields=2, num_classes=3, macs=macs)
     rng = np.random.default_rng(loads)
     fvs = _fvs(p, rng, 2)
     writes = [("load", ClassLoadKind.BIAS, w % 3, 0, 1000 + w) for w in range(loads)]
     case, dut, result = _run(p, [fvs[0]] + writes + [fvs[1]], model=_random_model(p, 3, rng))
+    assert dut.load_stages == load_stages
+    assert dut.capture_cycles == 1
     reads = 3 * p.mac_groups
-    assert result.input_cycles == [0] + [reads + 1 + 2 * w for w in range(loads)] + [
-        max(reads + 2 * loads + 2, dut.cycles_per_fv)]
+    last = reads + 2 + 2 * (loads - 1)
+    assert result.input_cycles == [1] + [reads + 2 + 2 * w for w in range(loads)] + [
+        max(last + load_stages, dut.cycles_per_fv) + 1]
 
+
+
+class _SoftResetBench(wiring.Component):
+    """The Classifier as the core holds it: its datapath (`sync`) reset for a
+    cycle by a transfer on `reset`, R and the loads under way in a `config`
+    domain outside that reset."""
+
+    def __init__(self, params, model):
+        self.dut = Classifier(params, tag=TAG, model=model, config_domain="config")
+        super().__init__(dict(self.dut.signature.members) | {"reset": In(stream.Signature(1))})
+
+    def elaborate(self, platform):
+        m = Module()
+        m.domains.config = ClockDomain("config", local=True)
+        m.d.comb += [ClockSignal("config").eq(ClockSignal()),
+                     ResetSignal("config").eq(ResetSignal()), self.reset.ready.eq(1)]
+        m.submodules.dut = ResetInserter({"sync": self.reset.valid})(self.dut)
+        for name in ("i", "load"):
+            wiring.connect(m, wiring.flipped(getattr(self, name)), getattr(self.dut, name))
+        wiring.connect(m, self.dut.o, wiring.flipped(self.o))
+        return m
+
+
+def _with_reset(case, at, *, fvs_not_before=0):
+    """`case` with each port on its own lane, a reset on cycle `at` and the
+    FVs offered from cycle `fvs_not_before`."""
+    case.config.inputs = [(port, w, fvs_not_before) if port == "i" else (port, w)
+                          for port, w, *_ in case.config.inputs] + [("reset", 1, at)]
+    case.config.lanes = True
+    return case
+
+
+@pytest.mark.parametrize("last", ["coef", "bias", "rows"])
+@pytest.mark.parametrize("after", range(8))
+def test_soft_reset_keeps_the_loads_under_way(after, last):
+    """A reset of the datapath `after` cycles after the last load is taken (0:
+    in that cycle), the last loads (`last` of them the last) in their
+    load_stages: each is written all the same (a bias, R, two coefficients
+    of one word back to back), and the FVs after the reset use them all."""
+    p = CoreParams(num_fields=2, num_classes=3, macs=3)
+    rng = np.random.default_rng(after)
+    singles = {"rows": [("load", ClassLoadKind.ROWS, 0, 0, 3)],
+               "bias": [("load", ClassLoadKind.BIAS, 0, 0, 4321)],
+               "coef": [("load", ClassLoadKind.COEF, 1, 4, -9),
+                        ("load", ClassLoadKind.COEF, 1, 5, 17)]}     # G = 8: word 1 both
+    order = ["coef", "bias", "rows"]
+    order = order[order.index(last) + 1:] + order[:order.index(last) + 1]
+    loads = [_random_model(p, 2, rng)] + [w for kind in order for w in singles[kind]]
+    model = _random_model(p, 3, rng)
+    case = classifier_case(p, loads + _fvs(p, rng, 4), model=model)
+    n_loads = sum(port == "load" for port, *_ in case.config.inputs)
+    taken = 2 * (n_loads - 1)                    # loads every two cycles from cycle 0
+    _with_reset(case, taken + after, fvs_not_before=taken + after + 1)
+    dut = _SoftResetBench(p, model)
+    result = run_case(case, dut, "amaranth")
+    assert_matches(case, result)
+    assert dut.dut.load_stages == 6
+    assert result.input_cycles[n_loads - 1] == taken
+    assert result.input_cycles[-1] == taken + after             # the reset came when asked
+
+
+@pytest.mark.parametrize("at", [0, 1, 2, 3, 11, 19, 20, 21])
+def test_soft_reset_drops_the_fv_under_way(at):
+    """A reset of the datapath on cycle `at` of back-to-back FVs (N = 2, two
+    capture cycles, 20 cycles a FV): a FV not yet transferred is taken again
+    after it, one transferred and without its result yet is dropped, the
+    others are served exactly."""
+    p = CoreParams(num_fields=25, num_classes=2, macs=50)
+    rng = np.random.default_rng(at)
+    model = _random_model(p, 2, rng)
+    case = _with_reset(classifier_case(p, _fvs(p, rng, 3), model=model), at)
+    dut = _SoftResetBench(p, model)
+    assert (dut.dut.capture_cycles, dut.dut.cycles_per_fv) == (2, 20)
+    if 2 <= at < 20:                             # the first FV was taken, not answered
+        case.expected["o"] = case.expected["o"][1:]
+        case.config.outputs = {"o": 2}
+    assert_matches(case, run_case(case, dut, "amaranth"))
 
 def test_icarus():
     """The emitted Verilog on Icarus, same cycles as Amaranth's simulator."""
