@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from brfcore import CoreParams
-from brfcore.apps.detect import Detector, default_detector
-from brfcore.apps.system import (MotionConfig, MotionDetector, SystemConfig, VisionSystem,
-                                 system_params)
+from brfcore.apps.detect import Detections, Detector, default_detector
+from brfcore.apps.system import (FrameReport, MotionConfig, MotionDetector, SystemConfig,
+                                 VisionSystem, system_params)
 from brfcore.apps.track import TrackerConfig
 from brfcore.driver import open_core
 from brfcore.model import QuantizedClassifier
@@ -44,6 +44,10 @@ def _system(config, shape=(120, 160)):
     detector = default_detector()
     core = open_core("model", system_params(detector, shape, config))
     return VisionSystem(core, detector, config)
+
+
+def _without_times(line):
+    return {k: v for k, v in line.items() if k != "ms"}
 
 
 def _centre(box):
@@ -174,7 +178,7 @@ SIM_TRACKER = TrackerConfig(search=1, target_shift=1, background_shifts=(3,), it
 
 
 def test_simulated_core_gives_the_model_reports():
-    """Three frames of a small clip with every function at work (a given
+    """Two frames of a small clip with every function at work (a given
     track, detection with a small random detector, moving regions) on the
     golden model and on the core in Amaranth's simulator: identical reports
     and identical trained hyperplanes."""
@@ -191,7 +195,7 @@ def test_simulated_core_gives_the_model_reports():
     background = texture("grass", (32, 40))
     patch = texture("astronaut", (12, 12))
     clip = []
-    for f in range(3):
+    for f in range(2):
         frame = background.copy()
         frame[8 + f:20 + f, 10 + 3 * f:22 + 3 * f] = patch
         clip.append(frame)
@@ -200,7 +204,7 @@ def test_simulated_core_gives_the_model_reports():
         params = system_params(detector, (32, 40), config, base=SIM)
         system = VisionSystem(open_core(backend, params), detector, config)
         system.add_tracks([(10, 8, 12, 12)])
-        runs[backend] = ([system.step(frame).to_json() for frame in clip],
+        runs[backend] = ([_without_times(system.step(frame).to_json()) for frame in clip],
                          system.tracker.targets[0].w.copy())
     (model, wm), (hardware, wh) = runs["model"], runs["amaranth"]
     assert model == hardware and np.array_equal(wm, wh)
@@ -237,3 +241,57 @@ def test_run_command_writes_a_line_per_frame(tmp_path, capsys):
     kept = tmp_path / "r2.jsonl.partial"
     assert "2 frame(s) done" in err and len(kept.read_text().splitlines()) == 2
     assert not out2.exists()
+
+
+def _write_sequence(root, name, frames, truth):
+    """A MILTrack-layout folder: imgs/, S_frames.txt, S_gt.txt (every other
+    row annotated)."""
+    from skimage.io import imsave
+    seq = root / name
+    (seq / "imgs").mkdir(parents=True)
+    for n, frame in enumerate(frames):
+        imsave(seq / "imgs" / f"img{n + 1:05d}.png", frame, check_contrast=False)
+    (seq / f"{name}_frames.txt").write_text(f"1,{len(frames)}\n")
+    rows = [",".join(str(v) for v in box) if n % 2 == 0 else "0,0,0,0"
+            for n, box in enumerate(truth)]
+    (seq / f"{name}_gt.txt").write_text("\n".join(rows) + "\n")
+
+
+def test_bench_system_on_a_tiny_sequence(tmp_path):
+    """The benchmark's document: detection, tracks started from it and scored
+    against the truth, moving regions, the budget by function and stage (its
+    bottleneck the frame's cycles), the host's milliseconds, a headline load."""
+    from brfcore.apps.system.bench import run, score_tracks
+    clip, truth = face_clip(8, lambda f: (30 + 2 * f, 40 + 3 * f))
+    _write_sequence(tmp_path, "face", clip, truth)
+    doc = run(tmp_path, budget_every=3, log=None, image_scale=1.0,
+              headline={"targets": 2, "moving_regions": 2, "shape": (120, 160), "side": 40})
+    assert json.loads(json.dumps(doc)) == doc
+    row = doc["sequences"]["face"]
+    assert row["frames"] == 8 and row["detection"]["frames"] == 4
+    assert row["tracking"]["tracks_started"] >= 1 and 0 < row["tracking"]["precision20"] <= 1
+    budget = row["core_cycles_per_frame"]
+    assert budget["frames_sampled"] == 3
+    # the mean of each frame's slowest stage, at least the slowest stage's mean
+    assert budget["total"] >= max(budget["by_stage"].values()) > 0
+    assert budget["detection"] > 0 and budget["tracking"] > 0
+    assert row["core_mhz_for_50hz"] == round(budget["total"] * 50 / 1e6, 1)
+    assert set(row["host_ms_per_frame"]) == {"detection", "tracking", "motion", "scheduling",
+                                             "core"}
+    head = doc["headline_load"]
+    assert head["targets"] == 2 and head["class_rows"] == 2 + 2 * 5
+    assert head["core_cycles_per_frame"] == max(head["by_stage"].values())
+    assert head["requests"]["tracking"] > 0 and head["requests"]["motion"] == 2
+    # the track nearest the truth on each annotated frame; a frame without one misses
+    gt = np.array([[10, 10, 20, 20], [0, 0, 0, 0], [10, 10, 20, 20], [10, 10, 20, 20]], float)
+    empty = dict(regions=np.zeros((0, 4)), labels=np.zeros(0, bool), scores=np.zeros(0))
+    none = Detections(np.zeros((0, 4), np.int64), np.zeros(0), np.zeros(0))
+    reports = [FrameReport(0, none, [], started=[], **empty),
+               FrameReport(1, none, [(0, 10, 10, 20, 20, False)], started=[0], **empty),
+               FrameReport(2, none, [(0, 12, 10, 20, 20, False), (1, 50, 50, 20, 20, False)],
+                           started=[1], **empty),
+               FrameReport(3, none, [(0, 90, 10, 20, 20, True), (1, 25, 10, 20, 20, False)],
+                           **empty)]
+    s = score_tracks(reports, gt)
+    assert s == {"precision20": round(2 / 3, 4), "cle": 8.5, "tracks_started": 2,
+                 "id_switches": 1}

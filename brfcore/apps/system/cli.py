@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...arguments import BACKENDS, Progress
+from ...arguments import BACKENDS, Progress, add_bench, add_sequences
 from ..media import DEFAULT_FPS, VideoWriter, read_frames, source_fps
 from ..track.cli import parse_box
 
@@ -161,5 +161,21 @@ def add_commands(subparsers):
     p.set_defaults(run=cmd_run)
 
 
+def _bench_system(args):
+    from .bench import run_from_args
+    return run_from_args(args)
+
+
 def add_benches(benches):
-    """The system adds no benchmark."""
+    p = add_bench(benches, "system", "the vision system on annotated sequences: detection, "
+                  "tracks started from it, moving regions, the core's budget", _bench_system)
+    add_sequences(p, "all")
+    p.add_argument("--detector", help="system: a detector file (default: the bundled one)")
+    p.add_argument("--image-scale", type=float, default=None,
+                   help="system: the detector's resize of the frame (default: "
+                        "apps.system.bench.DEFAULT_IMAGE_SCALE, bench detect's)")
+    p.add_argument("--no-motion", action="store_true", help="system: no moving regions")
+    p.add_argument("--max-frames", type=int, default=None,
+                   help="system: the first N frames of each sequence")
+    p.add_argument("--budget-every", type=int, default=10, metavar="N",
+                   help="system: the core budget of every N-th frame's call (default 10)")

@@ -39,6 +39,8 @@ A new track trains on the frame after the one that started it (one core call
 per frame: its requests must be known before the call).
 """
 
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -119,7 +121,11 @@ class FrameReport:
     tracks: [(id, x, y, w, h, lost)]; regions: (M, 4) x, y, w, h of the moving
     regions, `labels` (M,) True for the detector's object, `scores` their
     margins; started / ended: ids of the tracks started / ended on it;
-    requests: the core call's requests by function."""
+    requests: the core call's requests by function; ms: the host's
+    milliseconds by function ("detection", "tracking", "motion",
+    "scheduling") and the backend's ("core": the core call, which the model
+    backend computes in software); call: ([(function, frames, requests)],
+    class rows) of the core call (budget.call_cycles)."""
     index: int
     detections: Detections
     tracks: list
@@ -129,6 +135,8 @@ class FrameReport:
     started: list = field(default_factory=list)
     ended: list = field(default_factory=list)
     requests: dict = field(default_factory=dict)
+    ms: dict = field(default_factory=dict)
+    call: tuple = None
 
     def to_json(self):
         """A JSON-ready dict (one line of `brfcore run -o`)."""
@@ -144,7 +152,26 @@ class FrameReport:
                        for box, t, s in zip(self.regions, self.labels, self.scores)],
             "started": [int(i) for i in self.started], "ended": [int(i) for i in self.ended],
             "requests": {k: int(v) for k, v in self.requests.items()},
+            "ms": {k: round(v, 2) for k, v in self.ms.items()},
         }
+
+
+class _Clock:
+    """Seconds spent under each name: `with clock(name): ...`."""
+
+    def __init__(self):
+        self.seconds = {}
+
+    @contextmanager
+    def __call__(self, name):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+    def ms(self):
+        return {k: 1000 * v for k, v in self.seconds.items()}
 
 
 def _xywh(corners):
@@ -216,34 +243,45 @@ class VisionSystem:
 
     def _step(self, frame):
         self.frame_index += 1
-        c, det = self.config, self.detector
-        tracking = self.tracker.plan(frame)
+        c, det, clock = self.config, self.detector, _Clock()
+        with clock("tracking"):
+            tracking = self.tracker.plan(frame)
         grey = tracking.image
-        regions = self.motion.apply(grey) if self.motion else np.zeros((0, 4), np.int64)
-        detecting = detection_step(det, grey, image_scale=c.image_scale) if c.detect else None
-        moving = self._motion_sheets(grey, regions)
-        parts = [("detection", detecting.frames if detecting else [],
-                  detecting.requests if detecting else []),
-                 ("tracking", tracking.frames, tracking.requests),
-                 ("motion", moving[0], moving[1])]
-        frames = [f for _, fs, _ in parts for f in fs]
-        requests = [r for _, _, rs in parts for r in rs]
-        self.core.load_classifier(self._class_matrix(tracking))
-        results = self.core.process(frames, requests, want_fv=self._wants(parts)) \
-            if frames else []
-        counts = {name: sum(len(r) for r in rs) for name, _, rs in parts}
+        with clock("motion"):
+            regions = self.motion.apply(grey) if self.motion else np.zeros((0, 4), np.int64)
+            moving = self.motion_sheets(grey, regions)
+        with clock("detection"):
+            detecting = detection_step(det, grey, image_scale=c.image_scale) \
+                if c.detect else None
+        with clock("scheduling"):
+            parts = [("detection", detecting.frames if detecting else [],
+                      detecting.requests if detecting else []),
+                     ("tracking", tracking.frames, tracking.requests),
+                     ("motion", moving[0], moving[1])]
+            frames = [f for _, fs, _ in parts for f in fs]
+            requests = [r for _, _, rs in parts for r in rs]
+            classifier = self._class_matrix(tracking)
+            self.core.load_classifier(classifier)
+        with clock("core"):
+            results = self.core.process(frames, requests, want_fv=self._wants(parts)) \
+                if frames else []
         spans = np.cumsum([0] + [len(fs) for _, fs, _ in parts])
-        found = detections_of(det, detecting, results[spans[0]:spans[1]]) if detecting else \
-            Detections(np.zeros((0, 4), np.int64), np.zeros(0), np.zeros(0))
-        self.tracker.finish(tracking, results[spans[1]:spans[2]], column=DETECTOR_ROWS)
-        labels, scores = self._motion_labels(results[spans[2]:spans[3]], len(regions))
-        ended = self._end_lost()
-        started = self._from_detections(found)
-        boxes = self.tracker.boxes
-        lost = self.tracker.lost
-        tracks = [(t.id, *box, gone) for t, box, gone in zip(self.tracks, boxes, lost)]
+        with clock("detection"):
+            found = detections_of(det, detecting, results[spans[0]:spans[1]]) \
+                if detecting else Detections(np.zeros((0, 4), np.int64), np.zeros(0),
+                                             np.zeros(0))
+        with clock("tracking"):
+            self.tracker.finish(tracking, results[spans[1]:spans[2]], column=DETECTOR_ROWS)
+        with clock("motion"):
+            labels, scores = self._motion_labels(results[spans[2]:spans[3]], len(regions))
+        with clock("scheduling"):
+            ended = self._end_lost()
+            started = self._from_detections(found)
+            boxes, lost = self.tracker.boxes, self.tracker.lost
+            tracks = [(t.id, *box, gone) for t, box, gone in zip(self.tracks, boxes, lost)]
+        counts = {name: sum(len(r) for r in rs) for name, _, rs in parts}
         return FrameReport(self.frame_index, found, tracks, regions, labels, scores,
-                           started, ended, counts)
+                           started, ended, counts, clock.ms(), (parts, len(classifier.bias)))
 
     def _wants(self, parts):
         """FVs only where the host needs them: the tracker's (it trains on them)."""
@@ -257,9 +295,10 @@ class VisionSystem:
         return QuantizedClassifier(coefs, bias, np.arange(len(bias)))
 
     # -- motion ---------------------------------------------------------------------------
-    def _motion_sheets(self, grey, regions):
-        """Sheets of the regions resampled to the detector's window, and their
-        requests (the inner window of each tile)."""
+    def motion_sheets(self, grey, regions):
+        """Sheets of `regions` (x, y, w, h) of a grey frame, each the square
+        around it resampled to the detector's window with the margin its
+        patches reach, and their requests (the inner window of each tile)."""
         if not len(regions):
             return [], []
         p, win = self.core.params, self.detector.window
