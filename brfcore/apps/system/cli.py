@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from ...arguments import BACKENDS, Progress, add_bench, add_sequences
-from ..media import DEFAULT_FPS, VideoWriter, read_frames, source_fps
-from ..track.cli import parse_box
+from ..media import VideoWriter, read_frames, source_fps
+from ..track.cli import add_video_out, parse_box
 
 __all__ = ["add_commands", "add_benches", "cmd_run", "annotate"]
 
@@ -150,11 +150,7 @@ def add_commands(subparsers):
                    help="one JSON line per frame: detections, tracks with ids, moving "
                         "regions with labels (written as it goes to OUTPUT.partial, renamed "
                         "when done)")
-    p.add_argument("--video-out", metavar="FILE",
-                   help="write an annotated video (.mp4, .mkv, .mov, .avi: H.264; .webm: VP9)")
-    p.add_argument("--fps", type=float, default=None,
-                   help="frame rate of --video-out (default: the source video's, "
-                        f"{DEFAULT_FPS:g} for a folder)")
+    add_video_out(p)
     p.add_argument("--backend", default="model", choices=BACKENDS)
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress line")

@@ -11,7 +11,7 @@ import numpy as np
 from ...arguments import BACKENDS, Progress, add_bench, add_sequences
 from ..media import DEFAULT_FPS, VideoWriter, read_frames, source_fps
 
-__all__ = ["add_commands", "add_benches", "parse_box", "write_boxes"]
+__all__ = ["add_commands", "add_benches", "add_video_out", "parse_box", "write_boxes"]
 
 
 def parse_box(text):
@@ -23,6 +23,15 @@ def parse_box(text):
     if len(box) != 4 or box[2] <= 0 or box[3] <= 0:
         raise argparse.ArgumentTypeError(f"box {text!r} is not x,y,w,h (w, h > 0)")
     return box
+
+
+def add_video_out(p):
+    """--video-out FILE and its --fps, for a command that annotates a video."""
+    p.add_argument("--video-out", metavar="FILE",
+                   help="write an annotated video (.mp4, .mkv, .mov, .avi: H.264; .webm: VP9)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of --video-out (default: the source video's, "
+                        f"{DEFAULT_FPS:g} for a folder)")
 
 
 def write_boxes(path, boxes, lost):
@@ -122,11 +131,7 @@ def add_commands(subparsers):
                    help="boxes file: MILTrack rows x,y,w,h (per target) or, for .csv, "
                         "frame,target,x,y,w,h,lost")
     p.add_argument("--frames-out", metavar="DIR", help="write annotated PNG frames there")
-    p.add_argument("--video-out", metavar="FILE",
-                   help="write an annotated video (.mp4, .mkv, .mov, .avi: H.264; .webm: VP9)")
-    p.add_argument("--fps", type=float, default=None,
-                   help="frame rate of --video-out (default: the source video's, "
-                        f"{DEFAULT_FPS:g} for a folder)")
+    add_video_out(p)
     p.add_argument("--backend", default="model", choices=BACKENDS)
     p.add_argument("--scores", choices=("core", "host"), default="core",
                    help="window scores from the core's class matrix, or on the host from FVs")
