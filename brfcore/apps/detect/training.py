@@ -20,6 +20,8 @@ MARGIN = 2                      # pixels of context around a training window
 NEGATIVE_IMAGES = ("coffee", "chelsea", "coins", "moon", "page", "text", "brick", "grass",
                    "gravel", "rocket", "hubble_deep_field", "immunohistochemistry", "cell",
                    "clock", "china", "flower")
+# The demo's negatives (train_face_detector): eight of them, 37 % of the pixels.
+DEMO_NEGATIVES = ("coins", "page", "brick", "moon", "text", "cell", "clock", "grass")
 # More face-free pictures that scikit-image ships (files of skimage.data, read
 # as they are): scenes and shapes, a source of hard negatives only.
 MINING_FILES = ("motorcycle_left.png", "motorcycle_right.png", "chessboard_GRAY.png",
@@ -262,11 +264,14 @@ def _hard_negatives(detector, windows, per_image, feature_len):
     return np.concatenate(out)
 
 
-def train_face_detector(dictionary, params, *, window=32, seed=0):
-    """A two-class QuantizedClassifier (row 1 = face) for window x window boxes,
-    and its training accuracy (float, quantized): train_detector's, smaller
-    (no hard negatives), for the demo."""
-    detector, report = train_detector(dictionary, params, window=window, seed=seed, copies=10,
-                                      crops=1000, hard_rounds=0)
-    keys = ("accuracy_float", "accuracy_quantized", "label_disagreement")
-    return detector.classifier, {k: report[k] for k in keys}
+def train_face_detector(dictionary, params, *, seed=0):
+    """A face Detector (32 x 32 windows, the Appendix's scales) for the demo,
+    and its training figures: train_detector's, smaller and faster (10
+    copies of each face, 1,000 crops, one round of hard negatives, the
+    negatives from DEMO_NEGATIVES only: no MINING_FILES, no degraded copies)."""
+    detector, report = train_detector(dictionary, params, seed=seed, copies=10, crops=1000,
+                                      negatives=DEMO_NEGATIVES, mining_files=(),
+                                      degraded=False, hard_rounds=1)
+    keys = ("positives", "negatives", "hard_negatives", "accuracy_float",
+            "accuracy_quantized", "label_disagreement", "seconds")
+    return detector, {k: report[k] for k in keys}
