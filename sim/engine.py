@@ -40,7 +40,7 @@ class BenchConfig:
     lanes: bool = False         # each input port driven on its own
 
     def to_json(self):
-        return {"inputs": [[item[0], int(item[1]), *item[2:]] for item in self.inputs],
+        return {"inputs": [[item[0], _hex(item[1]), *item[2:]] for item in self.inputs],
                 "outputs": self.outputs,
                 "idle": self.idle, "backpressure": self.backpressure, "seed": self.seed,
                 "max_cycles": self.max_cycles, "drain_cycles": self.drain_cycles,
@@ -50,8 +50,15 @@ class BenchConfig:
     @classmethod
     def from_json(cls, doc):
         doc = dict(doc)
-        doc["inputs"] = [(item[0], int(item[1]), *item[2:]) for item in doc["inputs"]]
+        doc["inputs"] = [(item[0], int(item[1], 16), *item[2:]) for item in doc["inputs"]]
         return cls(**doc)
+
+
+def _hex(value):
+    """A payload in the JSON between the processes: hexadecimal text, since
+    Python refuses to write or read decimal integers of more than 4,300
+    digits (a FV of 1,600 x 11 bits has 5,300)."""
+    return format(int(value), "x")
 
 
 @dataclass
@@ -65,11 +72,14 @@ class BenchResult:
     probes: dict = field(default_factory=dict)             # {"port.member": int}
 
     def to_json(self):
-        return self.__dict__
+        return {**self.__dict__,
+                "outputs": {port: [_hex(v) for v in values]
+                            for port, values in self.outputs.items()}}
 
     @classmethod
     def from_json(cls, doc):
-        return cls(**doc)
+        outputs = {port: [int(v, 16) for v in values] for port, values in doc["outputs"].items()}
+        return cls(**{**doc, "outputs": outputs})
 
 
 class _Lane:
