@@ -12,9 +12,10 @@ from .pool import check_requests, pool_features, quadrants
 
 __all__ = ["group_results", "band_schedule", "request_cycles", "cell_aligned"]
 
-# the summer (docs/spec.md section 9): the cycles from the first one without
-# reads (`reading` low) to its result
-SUMMER_READ_TAIL = 1
+# the summer (docs/spec.md section 9): cycles of a request beside its reads, and
+# the cycles from the first one without reads (`reading` low) to its result
+SUMMER_LATENCY = 8
+SUMMER_READ_TAIL = 5
 IV_LATENCY = 5              # the integral-vector calculator's (section 9): beside its reads
 
 
@@ -48,15 +49,15 @@ def request_cycles(rect, params, frame_shape=None):
 
     Derived from the specification (docs/spec.md section 9, the summer's
     row), not from the HDL, so that tests comparing the two are independent:
-    2 cycles, plus per quadrant of rows x cols pixels rows * ceil(cols / L) + 1
+    8 cycles, plus per quadrant of rows x cols pixels rows * ceil(cols / L)
     (L = sum_lanes PFVs of a row a cycle), or 1 for an empty quadrant; a
-    request with an error takes 2 + 4 cycles."""
+    request with an error takes 8 + 4 cycles."""
     shape = (params.max_height, params.max_width) if frame_shape is None else frame_shape
     if check_requests([rect], shape, params)[0]:
-        return 2 + 4
+        return SUMMER_LATENCY + 4
     lanes = params.sum_lanes
-    return 2 + sum((rb - ra) * -(-(cb - ca) // lanes) + 1 if rb > ra and cb > ca else 1
-                   for ra, rb, ca, cb in quadrants([rect])[0])
+    return SUMMER_LATENCY + sum((rb - ra) * -(-(cb - ca) // lanes) if rb > ra and cb > ca else 1
+                                for ra, rb, ca, cb in quadrants([rect])[0])
 
 
 class _Fetcher:

@@ -9,8 +9,7 @@ from amaranth.lib.wiring import In, Out
 from brfcore import CoreParams
 from brfcore.model import extract_pfv
 from brfcore.model.pool import RequestError, check_requests
-from brfcore.model.store import band_schedule
-from brfcore.model.store import request_cycles
+from brfcore.model.store import SUMMER_READ_TAIL, band_schedule, request_cycles
 from brfcore.hdl.avalon import AvalonResetGuard
 from brfcore.hdl.band_pooler import BandPooler
 from brfcore.sim.cases import band_case, pfv_items, run_case
@@ -112,7 +111,9 @@ def test_next_frame_waits_for_its_buffer(volume):
     result = run_case(case, BandPoolerBench(SMALL, tag=unsigned(8)), "amaranth")
     assert_matches(case, result)
     frame2_first = result.input_cycles[2 * volume.shape[0] * volume.shape[1]]
-    group0_done = result.output_cycles["o"][1]
+    # group 0 is done once its last request's reads are: the summer's last read
+    # is on the cycle before the SUMMER_READ_TAIL cycles that end in its result
+    group0_done = result.output_cycles["o"][1] - SUMMER_READ_TAIL
     assert late < group0_done <= frame2_first     # held until its buffer was read
 
 

@@ -2,13 +2,16 @@
 
 import numpy as np
 import pytest
-from amaranth.hdl import unsigned
+from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.lib import wiring
+from amaranth.lib.wiring import Out
 
 from brfcore import CoreParams
 from brfcore.hdl.pooler import FramePooler
 from brfcore.hdl.summation import summer_cycles
 from brfcore.model import extract_pfv
 from brfcore.model.pool import check_requests, quadrants
+from brfcore.model.store import SUMMER_READ_TAIL, request_cycles
 from brfcore.sim.cases import pool_case, run_case
 
 from helpers import assert_matches, learned_dictionary, random_rects
@@ -46,6 +49,16 @@ def test_random_and_edge_requests(volume, lanes):
     _run(volume, rects, SMALL.replace(sum_lanes=lanes), idle=0.3, backpressure=0.3, seed=2)
 
 
+@pytest.mark.parametrize("lanes", [1, 16])
+def test_counts_saturate(volume, lanes):
+    """fv_bits = 5: a quadrant of up to 256 pixels saturates at 31 (docs/spec.md section 5)."""
+    p = SMALL.replace(fv_bits=5, sum_lanes=lanes)
+    rects = np.concatenate([_rects(np.random.default_rng(13), 10), EDGES])
+    case, _ = _run(volume, rects, p, idle=0.2, backpressure=0.3, seed=14)
+    fvs = np.array([case.decode["o"](w)["fv"] for w in case.expected["o"]])
+    assert (fvs == 31).any() and ((fvs > 0) & (fvs < 31)).any()     # both kinds occur
+
+
 def test_a_full_request_fifo_holds_the_requester(volume):
     """With room for two requests, the requester waits; nothing is lost."""
     p = SMALL.replace(request_depth=2)
@@ -71,9 +84,53 @@ def test_cycle_model(volume, lanes):
     codes = check_requests(rects, (40, 48), SMALL)
     spans = [None if code else [(int(b - a), int(d - c)) for a, b, c, d in q]
              for code, q in zip(codes, quadrants(rects))]
+    # the summer's own figures are the specification's (model.store.request_cycles)
+    assert [summer_cycles(s, lanes) for s in spans] == [request_cycles(r, p) for r in rects]
     out = result.output_cycles["o"]
     assert out[0] == FramePooler.request_latency + summer_cycles(spans[0], lanes)
     assert [b - a for a, b in zip(out, out[1:])] == [summer_cycles(s, lanes) for s in spans[1:]]
+
+
+class _ReadingBench(wiring.Component):
+    """FramePooler, counting the summer's breaks of its `reading` contract
+    (docs/spec.md section 9): a read issued (rd.count != 0) with `reading` low, or
+    a result whose reads did not end SUMMER_READ_TAIL cycles before it (`reading`
+    low on exactly the SUMMER_READ_TAIL cycles before the result's first)."""
+
+    def __init__(self, params, **kw):
+        self.dut = FramePooler(params, **kw)
+        super().__init__(dict(self.dut.signature.members) | {"violations": Out(16)})
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.dut = dut = self.dut
+        for path, member, outer in self.signature.flatten(self):
+            if path[0] in dut.signature.members:
+                inner = dut
+                for name in path:
+                    inner = getattr(inner, name) if isinstance(name, str) else inner[name]
+                m.d.comb += (inner.eq(outer) if member.flow == wiring.In else outer.eq(inner))
+        summer = dut._summer
+        quiet, was_valid = Signal(8), Signal()          # cycles `reading` has been low
+        m.d.sync += [quiet.eq(Mux(summer.reading, 0, Mux(quiet == 255, 255, quiet + 1))),
+                     was_valid.eq(summer.o.valid)]
+        bad = ((summer.rd.count != 0) & ~summer.reading) | \
+            (summer.o.valid & ~was_valid & (quiet != SUMMER_READ_TAIL))
+        with m.If(bad):
+            m.d.sync += self.violations.eq(self.violations + 1)
+        return m
+
+
+@pytest.mark.parametrize("lanes", [1, 16])
+def test_reads_only_while_reading(volume, lanes):
+    """Every read of the summer comes while `reading` is high, which falls
+    SUMMER_READ_TAIL cycles before the result: random idle and backpressure."""
+    p = SMALL.replace(sum_lanes=lanes)
+    rects = np.concatenate([_rects(np.random.default_rng(11), 12), EDGES])
+    case = pool_case(p, volume, rects, idle=0.4, backpressure=0.4, seed=12)
+    case.config.probes, case.probes = ["violations"], {"violations": 0}
+    dut = _ReadingBench(p, tag=unsigned(8), init=case.memory, size=case.frame_size)
+    assert_matches(case, run_case(case, dut, "amaranth"))
 
 
 def test_frame_written_from_the_extractor_stream(camera):
