@@ -27,7 +27,7 @@ from .pool import _as_rects, check_requests, quadrants
 from .store import IV_LATENCY, cell_aligned, request_cycles
 
 __all__ = ["on_grid", "cell_row_integrals", "integral_features", "query_cycles",
-           "formation_cycles", "storage_bits"]
+           "queries_cycles", "formation_cycles", "storage_bits"]
 
 
 def on_grid(rects, params, frame_shape=None):
@@ -75,6 +75,12 @@ def query_cycles(rect, params):
     saturation)."""
     c = params.iv_cell
     return IV_LATENCY + sum(2 * ((rb - ra) // c) for ra, rb, _, _ in quadrants([rect])[0])
+
+
+def queries_cycles(rects, params):
+    """(N,) int64: query_cycles of each on-grid rectangle, in one pass."""
+    ra, rb = np.moveaxis(quadrants(np.asarray(rects, np.int64).reshape(-1, 4)), 2, 0)[:2]
+    return IV_LATENCY + 2 * ((rb - ra) // params.iv_cell).sum(1)
 
 
 def formation_cycles(width, params):

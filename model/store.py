@@ -10,7 +10,7 @@ import numpy as np
 
 from .pool import check_requests, pool_features, quadrants
 
-__all__ = ["group_results", "band_schedule", "request_cycles", "cell_aligned"]
+__all__ = ["group_results", "band_schedule", "request_cycles", "requests_cycles", "cell_aligned"]
 
 # the summer (docs/spec.md section 9): cycles of a request beside its reads, and
 # the cycles from the first one without reads (`reading` low) to its result
@@ -52,12 +52,20 @@ def request_cycles(rect, params, frame_shape=None):
     8 cycles, plus per quadrant of rows x cols pixels rows * ceil(cols / L)
     (L = sum_lanes PFVs of a row a cycle), or 1 for an empty quadrant; a
     request with an error takes 8 + 4 cycles."""
+    return int(requests_cycles([rect], params, frame_shape)[0])
+
+
+def requests_cycles(rects, params, frame_shape=None):
+    """(N,) int64: request_cycles of each rectangle, in one pass."""
     shape = (params.max_height, params.max_width) if frame_shape is None else frame_shape
-    if check_requests([rect], shape, params)[0]:
-        return SUMMER_LATENCY + 4
-    lanes = params.sum_lanes
-    return SUMMER_LATENCY + sum((rb - ra) * -(-(cb - ca) // lanes) if rb > ra and cb > ca else 1
-                                for ra, rb, ca, cb in quadrants([rect])[0])
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    if not len(rects):
+        return np.zeros(0, np.int64)
+    ra, rb, ca, cb = np.moveaxis(quadrants(rects), 2, 0)          # each (N, 4)
+    rows, cols = rb - ra, cb - ca
+    reads = np.where((rows > 0) & (cols > 0), rows * -(-cols // params.sum_lanes), 1)
+    return np.where(check_requests(rects, shape, params) != 0, SUMMER_LATENCY + 4,
+                    SUMMER_LATENCY + reads.sum(1))
 
 
 class _Fetcher:

@@ -4,15 +4,15 @@ import time
 
 import numpy as np
 
-from ..hdl.classifier import Classifier
+from ..hdl.classifier import pipeline_cycles
 from ..hdl.extractor import FeatureExtractor
 from ..model import (ActivationTable, QuantizedClassifier, default_dictionary, extract_pfv,
                      extract_pfv_packed)
 from ..model.exactness import disagreement
 from ..model.images import benchmark_frame, resize, training_images
-from ..model.integral import formation_cycles, on_grid, query_cycles
+from ..model.integral import formation_cycles, on_grid, queries_cycles
 from ..model.pool import sliding_windows
-from ..model.store import band_schedule, request_cycles
+from ..model.store import band_schedule, requests_cycles
 from ..params import CoreParams
 from ..sim.cases import compare, run_case
 from ..sim.memory_model import MemoryTiming
@@ -73,7 +73,7 @@ def bench_band(args):
     base = CoreParams(pooling=args.pooling)
     shape = (base.max_height, base.max_width)
     rects = sliding_windows(shape, args.window, args.step)
-    summer = int(sum(request_cycles(r, base) for r in rects))
+    summer = int(requests_cycles(rects, base).sum())
     rows = {}
     for lines in args.band_lines:
         p = base.replace(band_lines=lines)
@@ -192,7 +192,8 @@ def stage_cycles(params, load, rows):
     each), summation (the summer's and the calculator's, with the cell rows
     the calculator needs formed), classification (a FV per R * N + 8 + S cycles,
     Classifier.cycles_for)."""
-    classify, extractor = Classifier(params).cycles_for(rows), FeatureExtractor(params)
+    classify = rows * params.mac_groups + pipeline_cycles(params.macs, params.fv_bits)
+    extractor = FeatureExtractor(params)
     extraction = summation = words = windows = 0
     for image, rects in load:
         height, width = image.shape
@@ -201,11 +202,11 @@ def stage_cycles(params, load, rows):
         windows += len(rects)
         if params.pooling == "integral":
             grid = on_grid(rects, params, image.shape)
-            summation += sum(query_cycles(r, params) for r in rects[grid])
-            summation += sum(request_cycles(r, params, image.shape) for r in rects[~grid])
+            summation += queries_cycles(rects[grid], params).sum()
+            summation += requests_cycles(rects[~grid], params, image.shape).sum()
             if grid.any():
                 summation += (height // params.iv_cell) * formation_cycles(width, params)
         else:
-            summation += sum(request_cycles(r, params, image.shape) for r in rects)
+            summation += requests_cycles(rects, params, image.shape).sum()
     return {"extraction": int(extraction), "memory_words": int(words),
             "summation": int(summation), "classification": int(windows * classify)}

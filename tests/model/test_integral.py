@@ -5,8 +5,8 @@ from brfcore import CoreParams
 from brfcore.model import extract_pfv, pool_features
 from brfcore.model.extract import pack_pfv
 from brfcore.model.integral import (cell_row_integrals, formation_cycles, integral_features,
-                                    on_grid, query_cycles, storage_bits)
-from brfcore.model.store import request_cycles
+                                    on_grid, query_cycles, queries_cycles, storage_bits)
+from brfcore.model.store import request_cycles, requests_cycles
 
 
 def _grid_rects(rng, shape, n, cell, max_quadrant):
@@ -75,6 +75,20 @@ def test_cycle_models():
     assert formation_cycles(640, p) == 40 * request_cycles([0, 0, 7, 15], p)
     assert formation_cycles(632, p) == 40 * request_cycles([0, 0, 7, 15], p)   # 79 cells
     assert formation_cycles(15, p) == 0                 # no request on the grid fits
+
+
+def test_cycle_models_of_many_requests_equal_one_by_one():
+    """The vectorised models (for benchmarks of 10^5 requests) are the scalar ones."""
+    p = CoreParams(sum_lanes=4)
+    rng = np.random.default_rng(5)
+    rects = rng.integers(-4, 90, (400, 4))
+    rects[:, 2:] = rects[:, :2] + rng.integers(-3, 70, (400, 2))    # inverted, too large too
+    got = requests_cycles(rects, p, (80, 100))
+    assert got.tolist() == [request_cycles(r, p, (80, 100)) for r in rects]
+    assert len(set(got.tolist())) > 20 and requests_cycles([], p).shape == (0,)
+    grid = np.array([[g * 8, x * 8, g * 8 + 16 * m - 1, x * 8 + 16 * n - 1]
+                     for g, x, m, n in rng.integers(0, 5, (50, 4)) + [0, 0, 1, 1]])
+    assert queries_cycles(grid, p).tolist() == [query_cycles(r, p) for r in grid]
 
 
 def test_storage_fits_the_papers_budget():
