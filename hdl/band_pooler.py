@@ -79,7 +79,8 @@ class BandPooler(wiring.Component):
         m.submodules.check = check = RequestChecker(p, tag=self._tag)
         integral = p.pooling == "integral"
         summer_tag = self._summer_tag() if integral else self._tag
-        m.submodules.summer = summer = QuadrantSummer(p, tag=summer_tag, band_lines=p.band_lines)
+        m.submodules.summer = summer = QuadrantSummer(p, tag=summer_tag, band_lines=p.band_lines,
+                                                      strips=integral)
         m.submodules.requests = requests = fifo.SyncFIFOBuffered(
             width=len(self.i.payload.as_value()), depth=p.request_depth)
 
@@ -165,12 +166,15 @@ class BandPooler(wiring.Component):
         """The address calculator of pooling "integral" (docs/spec.md section 5,
         "Integral pooling"): the band moves as in `_dispatch`; a request on the
         cell grid whose cell rows the ring does not hold has them formed by the
-        summer first, then goes to the calculator; every other request goes to
-        the summer. A route FIFO keeps the results in request order."""
+        summer first, then goes to the calculator through the summer (`x`),
+        whose accumulators add its strips; every other request goes to the
+        summer. The summer takes one request at a time, so the results come in
+        request order."""
         p = self.params
         shift, half = p.iv_cell.bit_length() - 1, p.iv_cell // 2
-        m.submodules.iv = iv = IntegralVectorCalculator(p, tag=self._tag)
-        m.submodules.route = route = fifo.SyncFIFO(width=1, depth=4)   # 1: the calculator
+        m.submodules.iv = iv = IntegralVectorCalculator(p, tag=self._summer_tag())
+        wiring.connect(m, summer.ext, iv.i)
+        wiring.connect(m, iv.strip, summer.strip)
         req = check.o.payload
         top, bottom = req.quadrants[0].ra, req.quadrants[2].rb       # rows top..bottom-1
         state, available = frame_of(self.groups)
@@ -223,14 +227,13 @@ class BandPooler(wiring.Component):
         plain = Signal(checked_layout(p, self._summer_tag()))
         m.d.comb += [plain.quadrants.eq(req.quadrants), plain.error.eq(req.error),
                      plain.tag.req.eq(req.tag)]
-        to_summer = ready & ~grid & route.w_rdy
-        to_iv = formed & route.w_rdy
+        to_summer = ready & ~grid
         m.d.comb += [summer.i.payload.eq(Mux(forming, form_req, plain)),
                      summer.i.valid.eq(forming | to_summer),
-                     iv.i.payload.eq(req), iv.i.valid.eq(to_iv)]
+                     summer.x.payload.eq(plain), summer.x.valid.eq(formed)]
         sent = Signal()
-        m.d.comb += sent.eq((to_summer & ~forming & summer.i.ready) | (to_iv & iv.i.ready))
-        m.d.comb += [check.o.ready.eq(sent), route.w_data.eq(to_iv), route.w_en.eq(sent)]
+        m.d.comb += sent.eq((to_summer & ~forming & summer.i.ready) | (formed & summer.x.ready))
+        m.d.comb += check.o.ready.eq(sent)
         with m.If(forming & summer.i.ready):
             m.d.sync += form_x.eq(form_x + 2)
             with m.If(form_x + 2 >= cells):            # the pair, or the single, ends the row
@@ -238,23 +241,18 @@ class BandPooler(wiring.Component):
         taken = iv.form.valid & iv.form.ready
         m.d.sync += outstanding.eq(outstanding + (forming & summer.i.ready) - taken)
 
-        # -- results: formation sums to the calculator, the others in request order ----
-        out, head_iv = summer.o.payload, route.r_data[0]
+        # -- results: formation sums to the calculator, the others out ---------------
+        out = summer.o.payload
         is_form = out.tag.form
         m.d.comb += [iv.form.payload.sums.eq(out.fv), iv.form.payload.row.eq(out.tag.row),
                      iv.form.payload.first.eq(out.tag.first),
                      iv.form.payload.single.eq(out.tag.single),
                      iv.form.valid.eq(summer.o.valid & is_form)]
-        summer_ready = self.o.ready & route.r_rdy & ~head_iv
         m.d.comb += [
-            summer.o.ready.eq(Mux(is_form, iv.form.ready, summer_ready)),
-            iv.o.ready.eq(self.o.ready & route.r_rdy & head_iv),
-            self.o.valid.eq(route.r_rdy & Mux(head_iv, iv.o.valid,
-                                              summer.o.valid & ~is_form)),
-            self.o.payload.fv.eq(Mux(head_iv, iv.o.payload.fv, out.fv)),
-            self.o.payload.error.eq(Mux(head_iv, iv.o.payload.error, out.error)),
-            self.o.payload.tag.eq(Mux(head_iv, iv.o.payload.tag, out.tag.req)),
-            route.r_en.eq(self.o.valid & self.o.ready),
+            summer.o.ready.eq(Mux(is_form, iv.form.ready, self.o.ready)),
+            self.o.valid.eq(summer.o.valid & ~is_form),
+            self.o.payload.fv.eq(out.fv), self.o.payload.error.eq(out.error),
+            self.o.payload.tag.eq(out.tag.req),
         ]
         with m.If(closing & quiet):
             m.d.sync += [closing.eq(0), self.groups.eq(self.groups + 1), f_lo.eq(0), f_hi.eq(0)]

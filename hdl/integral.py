@@ -17,42 +17,52 @@ Two streams come in:
         H[g, x + 2]; or, `single`, a last odd cell x: the rectangle of cells
         x - 1 and x, of which only cell x is written. A word a cycle.
   i     checked requests on the grid (error 0, every quadrant bound a
-        multiple of c; the pooler sends no other), answered on `o` with
-        their FV, in order.
+        multiple of c; the pooler sends no other), from the summer, which
+        owns them: the calculator answers each with its strips on `strip`,
+        and the summer's accumulators add them up, saturate and give the FV
+        (hdl.summation, `x`), in order with the summer's other requests.
 
 Ordering: a request reads what the form items accepted before it wrote. A
 form item is not taken while a request's reads are under way; a request is
 not taken while a form item is offered or written.
 
 Cycles: a form item is taken, then its words written one a cycle, so one
-every 2 (single) or 3 (pair) cycles. A request, from its acceptance to its
-result's first valid cycle: 5 + sum over its quadrants of 2 * (rows / c)
-(the reads, two a cell row, then the address register, the read, the
-strip, the sum, the saturation), and the next request is taken on the cycle
-its predecessor's result is (`query_cycles` of model.integral). Legal: the
-CoreParams of pooling "integral" (a cell at most max_quadrant, fv_bits
-holding half a cell).
+every 2 (single) or 3 (pair) cycles. A request of B = sum over its
+quadrants of 2 * (rows / c) reads (two a cell row: H[g, xb], H[g, xa])
+issues them on the B cycles after its acceptance; a read's address is
+registered, the RAM read, the word registered as it comes out (no logic
+after a block RAM read in its cycle), the strip (H[g, xb] - H[g, xa]) mod
+2^S registered and sent: the request's last strip 4 + B cycles after its
+acceptance, and the summer's result 2 cycles later (its counts register and
+accumulators), 6 + B in all (LATENCY + B; `query_cycles` of model.integral);
+the calculator takes the next request on the cycle after its last strip.
+The RAM and the formation adders and strip subtractors are the
+calculator's own; the K accumulators, their saturation and the 4K-element
+result are the summer's (one copy in the core, no multiplexer of two
+results). Legal: the CoreParams of pooling "integral" (a cell at most
+max_quadrant, fv_bits holding half a cell).
 """
 
 from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .layouts import checked_layout, iv_form_layout, result_layout
+from .layouts import checked_layout, iv_form_layout, iv_strip_signature
 
 __all__ = ["IntegralVectorCalculator", "LATENCY"]
 
-LATENCY = 5                 # cycles of a request beyond its reads
+LATENCY = 6                 # cycles of a request beyond its reads, to the summer's result
 
 
 class IntegralVectorCalculator(wiring.Component):
-    """Integral vectors of cell rows in, feature vectors of on-grid requests out.
+    """Integral vectors of cell rows in, the strips of on-grid requests out.
 
     Members
     -------
     form : In(stream.Signature(iv_form_layout(params)))
     i : In(stream.Signature(checked_layout(params, tag)))
-    o : Out(stream.Signature(result_layout(params, tag)))
+    strip : Out(iv_strip_signature(params))
+        Into the summer's `strip` (hdl.summation).
     """
 
     def __init__(self, params, *, tag=unsigned(0)):
@@ -60,7 +70,7 @@ class IntegralVectorCalculator(wiring.Component):
         super().__init__({
             "form": In(stream.Signature(iv_form_layout(params))),
             "i": In(stream.Signature(checked_layout(params, tag))),
-            "o": Out(stream.Signature(result_layout(params, tag))),
+            "strip": Out(iv_strip_signature(params)),
         })
 
     def cycles_for(self, quadrant_rows):
@@ -84,7 +94,7 @@ class IntegralVectorCalculator(wiring.Component):
 
         # -- formation: H[g, x + 1] = H[g, x] + cell(g, x), a word a cycle ------------
         busy = Signal()                                # a request's reads are under way
-        pending = Signal()                             # a request taken, its result not out
+        pending = Signal()                             # a request taken, its last strip not out
         cell = data.ArrayLayout(unsigned(half_bits + 1), k_fields)
         now, later = Signal(cell), Signal(cell)        # the cell of the next word, the one after
         writes = Signal(range(3))                      # words of the item still to write
@@ -115,8 +125,7 @@ class IntegralVectorCalculator(wiring.Component):
 
         # -- requests: two corner reads a cell row, the strips summed ---------------
         req = Signal(checked_layout(p, self._tag))
-        o_free = ~self.o.valid | self.o.ready
-        m.d.comb += self.i.ready.eq(~pending & o_free & (writes == 0) & ~self.form.valid)
+        m.d.comb += self.i.ready.eq(~pending & (writes == 0) & ~self.form.valid)
         q, phase = Signal(2), Signal()
         row = Signal(p.row_bits + 1 - shift)           # the cell row read
         base = Signal.like(rd.addr)                    # its word of H[row, 1]
@@ -159,35 +168,21 @@ class IntegralVectorCalculator(wiring.Component):
         # stage 1: the read
         m1 = Signal(meta)
         m.d.sync += m1.eq(m0)
-        # stage 2: H[row, xb] kept, then the strip (H[row, xb] - H[row, xa]) mod 2^S
+        # stage 2: the word read, registered as it comes out of the RAM (a block RAM
+        # read is slow: no logic after it in the same cycle)
         value = Signal(entry)
-        m.d.comb += value.eq(Mux(m1.zero, 0, rd.data))
-        high, strip = Signal(entry), Signal(entry)
         m2 = Signal(meta)
-        m.d.sync += m2.eq(m1)
-        with m.If(m1.valid & ~m1.phase):
+        m.d.sync += [m2.eq(m1), value.eq(Mux(m1.zero, 0, rd.data))]
+        # stage 3: H[row, xb] kept, then the strip (H[row, xb] - H[row, xa]) mod 2^S
+        high, strip = Signal(entry), Signal(entry)
+        m3 = Signal(meta)
+        m.d.sync += m3.eq(m2)
+        with m.If(m2.valid & ~m2.phase):
             m.d.sync += high.eq(value)
         m.d.sync += [strip[k].eq(high[k] - value[k]) for k in range(k_fields)]
-        # stage 3: the quadrant's sum; stage 4: saturated into its quarter of the result
-        exact = (p.max_quadrant * p.max_quadrant).bit_length()
-        acc = Signal(data.ArrayLayout(unsigned(exact), k_fields))
-        total = Signal(data.ArrayLayout(unsigned(exact), k_fields))
-        m3 = Signal(meta)
-        m.d.comb += [total[k].eq(acc[k] + strip[k]) for k in range(k_fields)]
-        with m.If(m2.valid & m2.phase):
-            m.d.sync += [acc[k].eq(Mux(m2.last, 0, total[k])) for k in range(k_fields)]
-        done = Signal(data.ArrayLayout(unsigned(exact), k_fields))
-        m.d.sync += m3.eq(Mux(m2.valid & m2.phase, m2.as_value(), 0))
-        with m.If(m2.valid & m2.phase & m2.last):
-            m.d.sync += done.eq(total)
-        with m.If(m3.valid & m3.last):
-            for quadrant in range(4):
-                with m.If(m3.q == quadrant):
-                    m.d.sync += [self.o.payload.fv[quadrant * k_fields + k].eq(
-                        Mux(done[k] > p.fv_max, p.fv_max, done[k])) for k in range(k_fields)]
-        with m.If(m3.valid & m3.final):
-            m.d.sync += [self.o.valid.eq(1), pending.eq(0), self.o.payload.error.eq(0),
-                         self.o.payload.tag.eq(req.tag)]
-        with m.Elif(self.o.ready):
-            m.d.sync += self.o.valid.eq(0)
+        # stage 3 out: a strip a cell row, into the summer's accumulators
+        m.d.comb += [self.strip.valid.eq(m3.valid & m3.phase), self.strip.last.eq(m3.last),
+                     self.strip.end.eq(m3.final), self.strip.data.eq(strip)]
+        with m.If(m3.valid & m3.phase & m3.final):
+            m.d.sync += pending.eq(0)
         return m

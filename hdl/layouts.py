@@ -26,7 +26,7 @@ __all__ = [
     "pfv_layout",
     # PFV store and summation
     "request_layout", "quadrant_layout", "checked_layout", "result_layout", "iv_form_layout",
-    "group_tag_layout",
+    "iv_strip_signature", "group_tag_layout",
     # classification
     "fv_layout", "class_in_layout", "class_out_layout", "ClassLoadKind", "class_load_layout",
     "coef_word_layout",
@@ -187,6 +187,18 @@ def iv_form_layout(params):
     return data.StructLayout({
         "sums": data.ArrayLayout(unsigned(params.fv_bits), params.feature_len),
         "row": unsigned(params.row_bits), "first": unsigned(1), "single": unsigned(1),
+    })
+
+
+def iv_strip_signature(params):
+    """The integral-vector calculator's strips into the summer's accumulators
+    (hdl.integral, hdl.summation): on a cycle with `valid`, K strip sums of
+    iv_bits bits (one cell row of a quadrant, modulo 2^iv_bits); `last` ends
+    the quadrant, `end` the request. No ready: the accumulators take one a
+    cycle."""
+    return wiring.Signature({
+        "valid": Out(1), "last": Out(1), "end": Out(1),
+        "data": Out(data.ArrayLayout(unsigned(params.iv_bits), params.num_fields)),
     })
 
 

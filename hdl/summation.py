@@ -44,7 +44,16 @@ Cycles per request, from its acceptance to its result being valid:
     8 + sum over the 4 quadrants of (rows * ceil(cols / L), or 1 if empty)
 (3 + M + 1 beside the reads; a request with an error takes 12); `reading` is
 low on the 5 cycles before the result, and the next request is taken on the
-cycle its predecessor's result is. Legal: everything CoreParams allows.
+cycle its predecessor's result is.
+
+With `strips` (pooling "integral"), requests on `x` are summed by the
+integral-vector calculator (hdl.integral): taken as those on `i` are (when
+`i` offers none), passed to it on `ext` on the same cycle, and not read
+here; its strips come on `strip`, one a cycle, and take the place of the
+first half's counts in the same accumulators (a strip's `last` and `end` as
+a read's), so that the saturation and the 4K-element result are one copy
+for both: LATENCY + B cycles of the calculator (6 + its B reads).
+Legal: everything CoreParams allows.
 """
 
 from amaranth.hdl import Module, Mux, Signal, Value, signed, unsigned
@@ -53,7 +62,7 @@ from amaranth.lib.wiring import In, Out
 
 from .arith import column_counts, tree_sum
 from .banked_ram import BankedRam, banked_read_signature
-from .layouts import checked_layout, result_layout
+from .layouts import checked_layout, iv_strip_signature, result_layout
 
 __all__ = ["QuadrantSummer", "pfv_read_signature", "summer_cycles"]
 
@@ -107,14 +116,21 @@ class QuadrantSummer(wiring.Component):
     lo, lo_slot : In (with band_lines)
         The band's first line and its slot, as they are on the cycle a
         request is taken.
+    x : In(stream.Signature(checked_layout(params, tag))) (with strips)
+        Requests summed by the integral-vector calculator (hdl.integral):
+        taken as those on `i` are (one request at a time, `i` first), passed
+        on `ext` in the same cycle, their sums brought by `strip`.
+    ext : Out(stream.Signature(checked_layout(params, tag))) (with strips)
+    strip : In(iv_strip_signature(params)) (with strips)
+        Strips into the accumulators (no read is under way while they come).
     """
 
     # cycles from a request's acceptance to its result beside its B reads (on cycles
     # 3 .. 2 + B): the memory's M after the last, the counts, the accumulators
     latency = 3 + BankedRam.latency + 1
 
-    def __init__(self, params, *, tag=unsigned(0), band_lines=None):
-        self.params, self.band_lines = params, band_lines
+    def __init__(self, params, *, tag=unsigned(0), band_lines=None, strips=False):
+        self.params, self.band_lines, self.strips = params, band_lines, strips
         members = {
             "i": In(stream.Signature(checked_layout(params, tag))),
             "o": Out(stream.Signature(result_layout(params, tag))),
@@ -123,6 +139,10 @@ class QuadrantSummer(wiring.Component):
         }
         if band_lines is not None:
             members |= {"lo": In(range(params.max_height + 1)), "lo_slot": In(range(band_lines))}
+        if strips:
+            members |= {"x": In(stream.Signature(checked_layout(params, tag))),
+                        "ext": Out(stream.Signature(checked_layout(params, tag))),
+                        "strip": In(iv_strip_signature(params))}
         super().__init__(members)
 
     def elaborate(self, platform):
@@ -151,6 +171,11 @@ class QuadrantSummer(wiring.Component):
         m.d.comb += [self.i.ready.eq(~busy & o_free),
                      self.reading.eq(setup.any() | walking)]
         m.d.sync += setup.eq(setup << 1)
+        if self.strips:                  # taken when `i` is not offered, passed on at once
+            free = ~busy & o_free & ~self.i.valid
+            m.d.comb += [self.ext.payload.eq(self.x.payload),
+                         self.ext.valid.eq(self.x.valid & free),
+                         self.x.ready.eq(free & self.ext.ready)]
         with m.If(self.i.valid & self.i.ready):
             req = self.i.payload
             m.d.sync += [tag.eq(req.tag), error.eq(req.error), busy.eq(1), setup.eq(1),
@@ -165,6 +190,10 @@ class QuadrantSummer(wiring.Component):
                                  raw[n].less.eq(self.lo_slot + b.ra - self.lo - slots)]
                 else:
                     m.d.sync += raw[n].row.eq(b.ra)
+        if self.strips:                  # a request of the calculator's: no reads here
+            with m.Elif(self.x.valid & self.x.ready):
+                m.d.sync += [tag.eq(self.x.payload.tag), error.eq(self.x.payload.error),
+                             busy.eq(1), self.o.valid.eq(0)]
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
 
@@ -266,6 +295,12 @@ class QuadrantSummer(wiring.Component):
             m.d.sync += stage.eq(stages[-1])
             stages.append(stage)
         beat_in = stages[-1]
+        if self.strips:                  # a strip's beat, on the cycle its counts are in
+            strip_beat = Signal(beat)
+            m.d.sync += [strip_beat.last.eq(self.strip.valid & self.strip.last),
+                         strip_beat.end.eq(self.strip.valid & self.strip.end)]
+            beat_in = Signal(beat)
+            m.d.comb += beat_in.eq(stages[-1].as_value() | strip_beat.as_value())
 
         # -- M cycles after a read: the counts of each half of its lanes, then the
         # accumulators (the lanes without a word read 0: no masking) ------------------
@@ -274,8 +309,14 @@ class QuadrantSummer(wiring.Component):
         counts = []                                           # per half, per field
         for h, half in enumerate(halves):
             bits = column_counts(m, half, name=f"half{h}")
-            regs = [Signal(len(c), name=f"count{h}_{j}") for j, c in enumerate(bits)]
-            m.d.sync += [r.eq(c) for r, c in zip(regs, bits)]
+            if self.strips and h == 0:   # the first half's counts, or a strip
+                regs = [Signal(max(len(c), p.iv_bits), name=f"count{h}_{j}")
+                        for j, c in enumerate(bits)]
+                m.d.sync += [r.eq(Mux(self.strip.valid, self.strip.data[j], c))
+                             for j, (r, c) in enumerate(zip(regs, bits))]
+            else:
+                regs = [Signal(len(c), name=f"count{h}_{j}") for j, c in enumerate(bits)]
+                m.d.sync += [r.eq(c) for r, c in zip(regs, bits)]
             counts.append(regs)
 
         # a quadrant's last read moves its counts into quarter 3 of the result, quarters

@@ -16,7 +16,7 @@ __all__ = ["group_results", "band_schedule", "request_cycles", "requests_cycles"
 # the cycles from the first one without reads (`reading` low) to its result
 SUMMER_LATENCY = 8
 SUMMER_READ_TAIL = 5
-IV_LATENCY = 5              # the integral-vector calculator's (section 9): beside its reads
+IV_LATENCY = 6              # the integral-vector calculator's (section 9): beside its reads
 
 
 def cell_aligned(rects, params):
@@ -178,7 +178,7 @@ class _Engines:
         self.p, self.shape = params, frame_shape
         self.s_free = self.out = self.dispatched = start
         self.reads_end = start                      # the summer's
-        self.iv_free = self.iv_reads_end = self.iv_writes_end = start
+        self.iv_reads_end = self.iv_writes_end = start
         self.f_lo = self.f_hi = 0                   # cell rows formed (hdl.band_pooler)
         self.pair = request_cycles([0, 0, params.iv_cell - 1, 2 * params.iv_cell - 1], params)
 
@@ -217,8 +217,10 @@ class _Engines:
                 formed = taken + words + 1
             self.f_hi += 1
             t = accept + 1                          # the next row is decided a cycle later
-        accept = max(t if formed is None else formed, self.iv_free, self.iv_writes_end)
+        # the request goes to the calculator through the summer, one request at a
+        # time: once the summer is free and the calculator's writes are done
+        accept = max(t if formed is None else formed, self.s_free, self.iv_writes_end)
         reads = sum(2 * ((rb - ra) // c) for ra, rb, _, _ in quadrants([rect])[0])
         self.dispatched, self.iv_reads_end = accept, accept + reads + 1
-        self.out = self.iv_free = max(accept + IV_LATENCY + reads, self.out + 1)
+        self.out = self.s_free = max(accept + IV_LATENCY + reads, self.out + 1)
         return self.out

@@ -21,6 +21,7 @@ from ..hdl.core import Core
 from ..hdl.csr import ControlStatus
 from ..hdl.distance import HammingDistance
 from ..hdl.extractor import FeatureExtractor
+from ..hdl.integral import IntegralVectorCalculator
 from ..hdl.layouts import group_tag_layout, pixel_tag_layout
 from ..hdl.pfv_writer import PfvWriter
 from ..hdl.requests import RequestChecker
@@ -169,9 +170,12 @@ def resources_pool(params=None, workdir="build/resources"):
         "band": lambda: PfvBand(params),
         "arbiter": lambda: AvalonArbiter(params),
         "request_checker": lambda: RequestChecker(params, tag=tag),
-        "quadrant_summer": lambda: QuadrantSummer(params, tag=tag, band_lines=params.band_lines),
+        "quadrant_summer": lambda: QuadrantSummer(params, tag=tag, band_lines=params.band_lines,
+                                                  strips=params.pooling == "integral"),
         "total": lambda: BandPooler(params, tag=unsigned(16)),
     }
+    if params.pooling == "integral":
+        makers = {"integral": lambda: IntegralVectorCalculator(params, tag=tag)} | makers
     blocks = {}
     for name, make in makers.items():
         blocks[name] = synthesize(make(), f"pool_{name}", workdir)
@@ -182,7 +186,7 @@ def resources_pool(params=None, workdir="build/resources"):
             "params": {"K": params.num_fields, "max_width": params.max_width,
                        "max_height": params.max_height, "band_lines": params.band_lines,
                        "mem_burst": params.mem_burst, "mem_pending": params.mem_pending,
-                       "request_depth": params.request_depth},
+                       "request_depth": params.request_depth, "pooling": params.pooling},
             "total": total, "blocks": blocks,
             "band_ram": {"bits": band_bits, "m20k_equivalent": -(-band_bits // M20K_BITS)},
             "external_memory_bytes": params.mem_bytes,

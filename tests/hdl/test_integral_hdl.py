@@ -1,11 +1,15 @@
-"""The integral-vector calculator in hardware, bit-exact against model.pool."""
+"""The integral-vector calculator in hardware, bit-exact against model.pool:
+its strips summed by the summer's accumulators, as in the PFV store."""
 
 import numpy as np
 import pytest
-from amaranth.hdl import unsigned
+from amaranth.hdl import Module, unsigned
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
 
 from brfcore import CoreParams
 from brfcore.hdl.integral import IntegralVectorCalculator
+from brfcore.hdl.summation import QuadrantSummer
 from brfcore.hdl.layouts import checked_layout, iv_form_layout, pack, result_layout, unpack
 from brfcore.model import pool_features
 from brfcore.model.extract import pack_pfv
@@ -19,6 +23,31 @@ from helpers import assert_matches
 TAG = unsigned(8)
 # 15 cells of 4 a row (an odd last one), 12 cell rows, a ring of 8
 SMALL = CoreParams(num_fields=5, max_width=60, max_height=48, max_quadrant=16, iv_cell=4)
+
+
+class IntegralBench(wiring.Component):
+    """The calculator behind the summer's `x`, as hdl.band_pooler connects
+    them: form items straight in, requests through the summer, FVs out."""
+
+    def __init__(self, params, tag=TAG):
+        self.params, self.tag = params, tag
+        self.iv = IntegralVectorCalculator(params, tag=tag)
+        super().__init__({
+            "form": In(stream.Signature(iv_form_layout(params))),
+            "i": In(stream.Signature(checked_layout(params, tag))),
+            "o": Out(stream.Signature(result_layout(params, tag))),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.iv = iv = self.iv
+        m.submodules.summer = summer = QuadrantSummer(self.params, tag=self.tag, strips=True)
+        wiring.connect(m, wiring.flipped(self.form), iv.form)
+        wiring.connect(m, wiring.flipped(self.i), summer.x)
+        wiring.connect(m, summer.ext, iv.i)
+        wiring.connect(m, iv.strip, summer.strip)
+        wiring.connect(m, summer.o, wiring.flipped(self.o))
+        return m
 
 
 def _volume(params, seed, density=0.5):
@@ -108,7 +137,7 @@ def test_bit_exact_under_idle_and_backpressure(density):
     volume = _volume(p, 1, density)
     case = iv_case(p, volume, _sliding_schedule(p, np.random.default_rng(2)), idle=0.3,
                    backpressure=0.4, seed=5)
-    result = run_case(case, IntegralVectorCalculator(p, tag=TAG), "amaranth")
+    result = run_case(case, IntegralBench(p), "amaranth")
     assert_matches(case, result)
 
 
@@ -119,7 +148,7 @@ def test_the_largest_quadrant_saturates():
     schedule = list(range(8)) + [rect, [0, 4, 31, 35], [8, 8, 15, 15]]
     case = iv_case(p, volume, schedule, backpressure=0.5, seed=1)
     assert max(pool_features(volume, [rect], p)[0]) == 31
-    assert_matches(case, run_case(case, IntegralVectorCalculator(p, tag=TAG), "amaranth"))
+    assert_matches(case, run_case(case, IntegralBench(p), "amaranth"))
 
 
 def test_cycle_model():
@@ -129,8 +158,8 @@ def test_cycle_model():
     volume = _volume(p, 4)
     rects = [[0, 0, 31, 31], [0, 0, 7, 7 + 8], [8, 16, 23, 47], [0, 0, 31, 31]]
     case = iv_case(p, volume, [0, 1, 2, 3, 4, 5, 6, 7] + rects)
-    dut = IntegralVectorCalculator(p, tag=TAG)
-    result = run_case(case, dut, "amaranth")
+    bench = IntegralBench(p)
+    result = run_case(case, bench, "amaranth")
     assert_matches(case, result)
     pairs, forms = 7, 8 * 8                        # 7 pairs and a single per cell row
     form_cycles = [0]
@@ -143,7 +172,7 @@ def test_cycle_model():
         want.append(want[-1] + query_cycles(rect, p))
     assert result.input_cycles[forms:] == want
     assert result.output_cycles["o"] == [t + query_cycles(r, p) for t, r in zip(want, rects)]
-    assert [dut.cycles_for([b[1] - b[0] for b in quadrants([r])[0]]) for r in rects] == \
+    assert [bench.iv.cycles_for([b[1] - b[0] for b in quadrants([r])[0]]) for r in rects] == \
         [query_cycles(r, p) for r in rects]
 
 
@@ -153,8 +182,8 @@ def test_icarus():
     volume = _volume(p, 6)
     schedule = _sliding_schedule(p, np.random.default_rng(7), per_row=1)
     case = iv_case(p, volume, schedule, idle=0.2, backpressure=0.3, seed=3)
-    amaranth = run_case(case, IntegralVectorCalculator(p, tag=TAG), "amaranth")
-    icarus = run_case(case, IntegralVectorCalculator(p, tag=TAG), "icarus")
+    amaranth = run_case(case, IntegralBench(p), "amaranth")
+    icarus = run_case(case, IntegralBench(p), "icarus")
     assert_matches(case, icarus)
     assert icarus.output_cycles == amaranth.output_cycles
     assert icarus.input_cycles == amaranth.input_cycles
