@@ -17,6 +17,7 @@ from ..params import CoreParams
 from ..sim.cases import compare, run_case
 from ..sim.memory_model import MemoryTiming
 from ..sim.system import SystemBench, system_case
+from .resources import resources_core
 
 
 def _median_ms(fn, repeat):
@@ -172,7 +173,7 @@ def bench_core(args):
     last = result.output_cycles["results"][-1]
     cycles = last - video[0] + 1
     windows = sum(len(r) for _, r in load)
-    return {"simulator": args.simulator, "workload": args.workload, "pooling": params.pooling,
+    doc = {"simulator": args.simulator, "workload": args.workload, "pooling": params.pooling,
             "frame": f"{frame.shape[1]}x{frame.shape[0]}", "frames": len(load),
             "pixels": sum(f.size for f, _ in load), "windows": windows,
             "class_rows": rows, "cycles_per_video_frame": cycles,
@@ -183,6 +184,10 @@ def bench_core(args):
             "mem_latency": args.mem_latency, "simulation_seconds": round(seconds, 1),
             "paper": "better than 10 Hz for 20,000 windows (summation and classification "
                      "up to 300 MHz), no frame delay"}
+    if args.resources:
+        total = resources_core(params)["total"]
+        doc["resources"] = {k: total[k] for k in ("luts", "ffs", "ram_bits", "dsp")}
+    return doc
 
 
 def stage_cycles(params, load, rows):

@@ -259,4 +259,7 @@ def add_benches(benches):
     b.add_argument("--windows", type=int, default=20000, help="grids: detection requests")
     b.add_argument("--size", type=size, default=(640, 512), help="frame WIDTHxHEIGHT")
     b.add_argument("--mem-latency", type=int, default=20, help="memory read latency")
+    b.add_argument("--resources", action="store_true",
+                   help="also the yosys estimate of the core so built (cached; about half "
+                        "an hour the first time)")
     _windows(b)

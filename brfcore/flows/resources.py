@@ -230,7 +230,7 @@ def resources_core(params=None, workdir="build/resources"):
                     "by bits)",
             "params": {"W": params.patch_size, "K": params.num_fields, "J": params.num_classes,
                        "max_width": params.max_width, "max_height": params.max_height,
-                       "band_lines": params.band_lines},
+                       "band_lines": params.band_lines, "pooling": params.pooling},
             "total": {k: total[k] for k in keys},
             "blocks": {n: {k: b[k] for k in keys} for n, b in blocks.items()},
             "paper": PAPER_CORE,
