@@ -6,7 +6,7 @@ RUN    := PATH="$(abspath $(BIN)):$$PATH" $(BIN)
 JOBS   ?= 2
 DATA   ?=
 
-.PHONY: help test test-full demo bench verilog quartus firmware resources timing registers clean
+.PHONY: help test test-full demo bench verilog quartus firmware resources timing formal registers clean
 
 help:
 	@echo "make demo       the main job on the embedded defaults (report in build/demo)"
@@ -20,6 +20,7 @@ help:
 	@echo "make resources  yosys resource estimates of the core, build/reports/resources.{json,md}"
 	@echo "make timing     routed Fmax of every block and the core on an ECP5-85 (nextpnr),"
 	@echo "                build/reports/timing.{json,md}"
+	@echo "make formal     protocol rules of the blocks proven by bounded model checking (sby)"
 	@echo "make registers  regenerate docs/registers.md and include/brfcore_regs.h"
 	@echo "make clean      remove build/"
 
@@ -70,6 +71,9 @@ resources: $(READY)
 
 timing: $(READY)
 	$(RUN)/brfcore timing all --report build/reports
+
+formal: $(READY)
+	$(RUN)/brfcore formal all
 
 registers: $(READY)
 	$(RUN)/brfcore registers markdown -o docs/registers.md

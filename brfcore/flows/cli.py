@@ -119,6 +119,23 @@ def cmd_timing(args):
         print(timing_markdown(doc), end="")
 
 
+def cmd_formal(args):
+    import sys
+    from .formal import formal_report
+    doc = formal_report(None if "all" in args.checks else args.checks, workdir=args.workdir,
+                        log=lambda text: print(text, file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        for row in doc["checks"]:
+            failed = f"  {'; '.join(row['failed'])}" if row["failed"] else ""
+            print(f"{row['name']:<26} {row['status']}  depth {row['depth']}, "
+                  f"{row['seconds']} s{failed}")
+        print(f"{doc['passed']} of {doc['total']} proven")
+    if doc["passed"] != doc["total"]:
+        raise SystemExit(1)
+
+
 def _write_atomically(path, text):
     """`text` to `path` through a temporary name in the same folder."""
     part = path.with_name(path.name + ".part")
@@ -207,6 +224,7 @@ def add_commands(sub):
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(run=cmd_registers)
 
+    from .formal import CHECKS
     from .timing import BLOCKS
     p = sub.add_parser("timing", help="routed Fmax of blocks and the core (ECP5-85, nextpnr)")
     p.add_argument("blocks", nargs="+", choices=BLOCKS + ("all",), metavar="BLOCK",
@@ -217,6 +235,14 @@ def add_commands(sub):
                    help="where the runs and their cache go")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=cmd_timing)
+
+    p = sub.add_parser("formal", help="protocol rules of blocks proven by bounded model "
+                                      "checking (SymbiYosys, Boolector)")
+    p.add_argument("checks", nargs="+", choices=tuple(CHECKS) + ("all",), metavar="CHECK",
+                   help=f"{', '.join(CHECKS)} or all")
+    p.add_argument("--workdir", default="build/formal", help="where the runs go")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_formal)
 
     p = sub.add_parser("resources", help="yosys resource estimates (Cyclone V ALM family)")
     p.add_argument("what", choices=["extract", "pool", "classify", "core"])
