@@ -29,12 +29,13 @@ not taken while a form item is offered or written.
 Cycles: a form item is taken, then its words written one a cycle, so one
 every 2 (single) or 3 (pair) cycles. A request of B = sum over its
 quadrants of 2 * (rows / c) reads (two a cell row: H[g, xb], H[g, xa])
-issues them on the B cycles after its acceptance; a read's address is
+issues them on the B cycles after the one after its acceptance (its first
+cell row's slot is formed from the request's registers); a read's address is
 registered, the RAM read, the word registered as it comes out (no logic
 after a block RAM read in its cycle), the strip (H[g, xb] - H[g, xa]) mod
-2^S registered and sent: the request's last strip 4 + B cycles after its
+2^S registered and sent: the request's last strip 5 + B cycles after its
 acceptance, and the summer's result 2 cycles later (its counts register and
-accumulators), 6 + B in all (LATENCY + B; `query_cycles` of model.integral);
+accumulators), 7 + B in all (LATENCY + B; `query_cycles` of model.integral);
 the calculator takes the next request on the cycle after its last strip.
 The RAM and the formation adders and strip subtractors are the
 calculator's own; the K accumulators, their saturation and the 4K-element
@@ -51,7 +52,7 @@ from .layouts import checked_layout, iv_form_layout, iv_strip_signature
 
 __all__ = ["IntegralVectorCalculator", "LATENCY"]
 
-LATENCY = 6                 # cycles of a request beyond its reads, to the summer's result
+LATENCY = 7                 # cycles of a request beyond its reads, to the summer's result
 
 
 class IntegralVectorCalculator(wiring.Component):
@@ -100,28 +101,29 @@ class IntegralVectorCalculator(wiring.Component):
         writes = Signal(range(3))                      # words of the item still to write
         waddr = Signal.like(wr.addr)
         x_next = Signal(range(cols + 1))               # the next cell of the row
-        run = Signal(entry)                            # H of the word last written (0: none)
+        run = Signal(entry)                            # H of the word last written
+        fresh = Signal()                               # the next word starts its row
         item = self.form.payload
-        m.d.comb += self.form.ready.eq(~busy & (writes == 0))
-        with m.If(self.form.valid & self.form.ready):
-            quarter = [item.sums[q * k_fields:(q + 1) * k_fields] for q in range(4)]
-            left = [quarter[0][k][:half_bits] + quarter[2][k][:half_bits] for k in range(k_fields)]
-            right = [quarter[1][k][:half_bits] + quarter[3][k][:half_bits]
-                     for k in range(k_fields)]
+        take = self.form.valid & self.form.ready
+        quarter = [item.sums[q * k_fields:(q + 1) * k_fields] for q in range(4)]
+        left = [quarter[0][k][:half_bits] + quarter[2][k][:half_bits] for k in range(k_fields)]
+        right = [quarter[1][k][:half_bits] + quarter[3][k][:half_bits] for k in range(k_fields)]
+        # the item's cells are loaded on every cycle without writes, so that no enable
+        # of their registers hangs on the handshake (taken: the words follow)
+        idle = writes == 0
+        for k in range(k_fields):
+            m.d.sync += [now[k].eq(Mux(idle, Mux(item.single, right[k], left[k]), later[k])),
+                         later[k].eq(Mux(idle, right[k], later[k]))]
+        m.d.sync += fresh.eq(Mux(idle, take & item.first, 0))
+        with m.If(take):
             x = Mux(item.first, 0, x_next)
             m.d.sync += [writes.eq(Mux(item.single, 1, 2)), waddr.eq(slot_base(item.row) + x),
                          x_next.eq(x + Mux(item.single, 1, 2))]
-            with m.If(item.first):
-                m.d.sync += run.eq(0)
-            for k in range(k_fields):
-                m.d.sync += [now[k].eq(Mux(item.single, right[k], left[k])),
-                             later[k].eq(right[k])]
         word = Signal(entry)
-        m.d.comb += [word[k].eq(run[k] + now[k]) for k in range(k_fields)]
-        m.d.comb += [wr.addr.eq(waddr), wr.data.eq(word), wr.en.eq(writes != 0)]
-        with m.If(writes != 0):
-            m.d.sync += [run.eq(word), now.eq(later), waddr.eq(waddr + 1),
-                         writes.eq(writes - 1)]
+        m.d.comb += [word[k].eq(Mux(fresh, 0, run[k]) + now[k]) for k in range(k_fields)]
+        m.d.comb += [wr.addr.eq(waddr), wr.data.eq(word), wr.en.eq(~idle)]
+        with m.If(~idle):
+            m.d.sync += [run.eq(word), waddr.eq(waddr + 1), writes.eq(writes - 1)]
 
         # -- requests: two corner reads a cell row, the strips summed ---------------
         req = Signal(checked_layout(p, self._tag))
@@ -131,10 +133,14 @@ class IntegralVectorCalculator(wiring.Component):
         base = Signal.like(rd.addr)                    # its word of H[row, 1]
         top_base, bottom_base = Signal.like(rd.addr), Signal.like(rd.addr)
         bounds = req.quadrants[q]
+        setup = Signal()                               # the cycle after a request is taken
+        m.d.sync += setup.eq(self.i.valid & self.i.ready)
+        m.d.comb += self.form.ready.eq(~busy & ~setup & (writes == 0))
         with m.If(self.i.valid & self.i.ready):
-            first = self.i.payload.quadrants
-            m.d.sync += [req.eq(self.i.payload), busy.eq(1), pending.eq(1), q.eq(0),
-                         phase.eq(0), row.eq(first[0].ra >> shift),
+            m.d.sync += [req.eq(self.i.payload), pending.eq(1)]
+        with m.If(setup):                              # from the request's registers
+            first = req.quadrants
+            m.d.sync += [busy.eq(1), q.eq(0), phase.eq(0), row.eq(first[0].ra >> shift),
                          base.eq(slot_base(first[0].ra >> shift)),
                          top_base.eq(slot_base(first[0].ra >> shift)),
                          bottom_base.eq(slot_base(first[2].ra >> shift))]

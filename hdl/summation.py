@@ -52,7 +52,7 @@ integral-vector calculator (hdl.integral): taken as those on `i` are (when
 here; its strips come on `strip`, one a cycle, and take the place of the
 first half's counts in the same accumulators (a strip's `last` and `end` as
 a read's), so that the saturation and the 4K-element result are one copy
-for both: LATENCY + B cycles of the calculator (6 + its B reads).
+for both: LATENCY + B cycles of the calculator (7 + its B reads).
 Legal: everything CoreParams allows.
 """
 

@@ -71,8 +71,9 @@ def integral_features(volume, rects, params):
 def query_cycles(rect, params):
     """Cycles of an on-grid request in the calculator, from its acceptance to
     its result (docs/spec.md section 9): two corner reads per cell row of each
-    quadrant, and 6 (the address register, the read, the word's register, the
-    strip, the summer's counts register and accumulators)."""
+    quadrant, and 7 (the request's register, the address register, the read,
+    the word's register, the strip, the summer's counts register and
+    accumulators)."""
     c = params.iv_cell
     return IV_LATENCY + sum(2 * ((rb - ra) // c) for ra, rb, _, _ in quadrants([rect])[0])
 

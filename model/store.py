@@ -16,7 +16,7 @@ __all__ = ["group_results", "band_schedule", "request_cycles", "requests_cycles"
 # the cycles from the first one without reads (`reading` low) to its result
 SUMMER_LATENCY = 8
 SUMMER_READ_TAIL = 5
-IV_LATENCY = 6              # the integral-vector calculator's (section 9): beside its reads
+IV_LATENCY = 7              # the integral-vector calculator's (section 9): beside its reads
 
 
 def cell_aligned(rects, params):

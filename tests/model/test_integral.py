@@ -69,8 +69,8 @@ def test_what_is_on_the_grid():
 def test_cycle_models():
     p = CoreParams()
     # 64 x 64: four quadrants of four cell rows, two reads each
-    assert query_cycles([0, 0, 63, 63], p) == 6 + 4 * 2 * 4
-    assert query_cycles([0, 0, 15, 15], p) == 6 + 4 * 2 * 1
+    assert query_cycles([0, 0, 63, 63], p) == 7 + 4 * 2 * 4
+    assert query_cycles([0, 0, 15, 15], p) == 7 + 4 * 2 * 1
     # 640 pixels: 40 pairs of 8 x 16 (4-row quadrants of 8 or 8 + 8 pixels)
     assert formation_cycles(640, p) == 40 * request_cycles([0, 0, 7, 15], p)
     assert formation_cycles(632, p) == 40 * request_cycles([0, 0, 7, 15], p)   # 79 cells
