@@ -4,15 +4,23 @@ The dictionary is a register file of K T-bit fields written through `load`
 at run time. Folding: params.fold XOR + popcount units (1..K) compute the K
 distances of a patch in C = ceil(K / fold) cycles (params.cycles_per_pixel),
 so a patch is taken every C cycles (the paper shares 20 units over K = 100:
-C = 5). Latency 1 cycle unfolded (fold = K), C + 1 folded.
-Legal: every CoreParams (T = W*W for 2 <= W <= 8, 1 <= K <= 1024, 1 <= fold <= K).
+C = 5). Legal: every CoreParams (T = W*W for 2 <= W <= 8, 1 <= K <= 1024,
+1 <= fold <= K).
+
+Each unit counts in two registered stages: the popcounts of the XOR in parts
+of `part_bits` neighbouring bits (the first half of the balanced adder tree:
+4 parts of 4 bits for T = 16), then their sum. Unfolded (fold = K): one patch
+a cycle, latency 2 (the parts, then the output register). Folded: the patch
+waits in a work register while the groups of `fold` fields pass through the
+parts stage, one a cycle, their sums collected; the last group's sums go
+straight to the output register: latency C + 2.
 """
 
 from amaranth.hdl import Array, Cat, Const, Module, Signal, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .arith import popcount
+from .arith import popcount, tree_sum
 from .binarize import PatchBinarizer
 from .layouts import code_layout, dv_layout, field_load_layout, patch_in_layout
 
@@ -46,7 +54,7 @@ class HammingDistance(wiring.Component):
         With `double_buffered`: the shadow bank becomes the active one (all K
         fields at once); keep it away from `busy`.
     busy : Out(1)
-        A patch is being compared with the fields (fold < K only).
+        A patch is inside the block (the output register aside).
 
     Parameters
     ----------
@@ -62,7 +70,9 @@ class HammingDistance(wiring.Component):
         self.params, self._config = params, config_domain
         self.double_buffered = double_buffered
         self.cycles_per_patch = params.cycles_per_pixel
-        self.latency = 1 if self.cycles_per_patch == 1 else self.cycles_per_patch + 1
+        self.latency = 2 if self.cycles_per_patch == 1 else self.cycles_per_patch + 2
+        levels = (params.patch_bits - 1).bit_length()         # of a whole popcount tree
+        self.part_bits = 1 << -(-levels // 2)
         super().__init__({
             "i": In(stream.Signature(code_layout(params, tag))),
             "o": Out(stream.Signature(dv_layout(params, tag))),
@@ -73,60 +83,95 @@ class HammingDistance(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        p, fold, groups = self.params, self.params.fold, self.cycles_per_patch
-        fields = Array(Signal(p.patch_bits, init=init, name=f"field{k}")
-                       for k, init in enumerate(self._init))
+        p, groups = self.params, self.cycles_per_patch
+        fields = [Signal(p.patch_bits, init=init, name=f"field{k}")
+                  for k, init in enumerate(self._init)]
         written = fields
         if self.double_buffered:
-            written = Array(Signal(p.patch_bits, init=init, name=f"shadow{k}",
-                                   ) for k, init in enumerate(self._init))
+            written = [Signal(p.patch_bits, init=init, name=f"shadow{k}")
+                       for k, init in enumerate(self._init)]
             with m.If(self.swap):
                 m.d[self._config] += [f.eq(w) for f, w in zip(fields, written)]
+        # one index decoder: field k takes a write of index k (an index >= K matches none)
+        load = self.load.payload
         m.d.comb += self.load.ready.eq(1)
-        with m.If(self.load.valid & (self.load.payload.index < p.num_fields)):
-            m.d[self._config] += written[self.load.payload.index].eq(self.load.payload.field)
+        for k, field in enumerate(written):
+            with m.If(self.load.valid & (load.index == k)):
+                m.d[self._config] += field.eq(load.field)
 
         o_free = ~self.o.valid | self.o.ready
         if groups == 1:
-            m.d.comb += self.i.ready.eq(o_free)
-            with m.If(self.i.valid & self.i.ready):
-                m.d.sync += [self.o.valid.eq(1), self.o.payload.tag.eq(self.i.payload.tag)]
-                m.d.sync += [self.o.payload.dv[k].eq(popcount(self.i.payload.code ^ f))
-                             for k, f in enumerate(fields)]
-            with m.Elif(self.o.ready):
-                m.d.sync += self.o.valid.eq(0)
-            return m
+            self._unfolded(m, fields, o_free)
+        else:
+            self._folded(m, fields, o_free)
+        return m
 
-        # folded: group g compares fields g*fold .. g*fold+fold-1, one group a cycle
+    def _parts(self, code, field, name):
+        """(registers, values) of the popcounts of code ^ field in parts of
+        part_bits neighbouring bits."""
+        diff, size = code ^ field, self.part_bits
+        spans = [(a, min(a + size, len(diff))) for a in range(0, len(diff), size)]
+        regs = [Signal(range(b - a + 1), name=f"{name}_{n}") for n, (a, b) in enumerate(spans)]
+        return regs, [popcount(diff[a:b]) for a, b in spans]
+
+    def _unfolded(self, m, fields, o_free):
+        """Stage 1 the parts of all K distances, stage 2 their sums."""
+        code = self.i.payload.code
+        held, tag = Signal(), Signal.like(self.i.payload.tag)
+        m.d.comb += [self.i.ready.eq(~held | o_free), self.busy.eq(held)]
+        parts = []
+        with m.If(self.i.ready):
+            m.d.sync += [held.eq(self.i.valid), tag.eq(self.i.payload.tag)]
+            for k, f in enumerate(fields):
+                regs, values = self._parts(code, f, f"part{k}")
+                m.d.sync += [r.eq(v) for r, v in zip(regs, values)]
+                parts.append(regs)
+        with m.If(o_free):
+            m.d.sync += [self.o.valid.eq(held), self.o.payload.tag.eq(tag)]
+            m.d.sync += [self.o.payload.dv[k].eq(tree_sum(regs)) for k, regs in enumerate(parts)]
+
+    def _folded(self, m, fields, o_free):
+        """A work register and its group counter, the parts stage, the sums."""
+        p, fold, groups = self.params, self.params.fold, self.cycles_per_patch
         padded = list(fields) + [Const(0, p.patch_bits)] * (groups * fold - p.num_fields)
         group_fields = Array(Cat(*padded[g * fold:(g + 1) * fold]) for g in range(groups))
-        busy, g = Signal(), Signal(range(groups))
+        busy, g = Signal(), Signal(range(groups))          # the work register holds a patch
         work = Signal.like(self.i.payload)
+        held, hg = Signal(), Signal(range(groups))         # the parts stage holds group hg
+        tag = Signal.like(self.i.payload.tag)
         dv = Signal(data.ArrayLayout(unsigned(p.dist_bits), groups * fold))
         current = group_fields[g]
-        group_dv = [popcount(work.code ^ current[u * p.patch_bits:(u + 1) * p.patch_bits])
-                    for u in range(fold)]
-        last = busy & (g == groups - 1) & o_free
+        last_held = held & (hg == groups - 1)
+        advance = ~last_held | o_free                      # the parts stage gives its group on
+        m.d.comb += [self.busy.eq(busy | held),
+                     self.i.ready.eq(~busy | ((g == groups - 1) & advance))]
 
-        m.d.comb += [self.busy.eq(busy), self.i.ready.eq(~busy | last)]
-        with m.Switch(g):
-            for group in range(groups):
-                with m.Case(group):
-                    m.d.sync += [dv[group * fold + u].eq(group_dv[u]) for u in range(fold)]
-        with m.If(busy & (g != groups - 1)):
-            m.d.sync += g.eq(g + 1)
-        with m.If(last):
-            m.d.sync += [self.o.valid.eq(1), self.o.payload.tag.eq(work.tag), busy.eq(0),
-                         g.eq(0)]
+        sums = []
+        with m.If(advance):
+            m.d.sync += [held.eq(busy), hg.eq(g), tag.eq(work.tag)]
+            for u in range(fold):
+                regs, values = self._parts(work.code, current[u * p.patch_bits:
+                                                              (u + 1) * p.patch_bits], f"part{u}")
+                m.d.sync += [r.eq(v) for r, v in zip(regs, values)]
+                sums.append(tree_sum(regs))
+            with m.If(busy & (g != groups - 1)):
+                m.d.sync += g.eq(g + 1)
+            with m.Elif(busy):
+                m.d.sync += busy.eq(0)
+        with m.If(held & ~last_held):
+            with m.Switch(hg):
+                for group in range(groups - 1):
+                    with m.Case(group):
+                        m.d.sync += [dv[group * fold + u].eq(sums[u]) for u in range(fold)]
+        with m.If(last_held & o_free):
+            m.d.sync += [self.o.valid.eq(1), self.o.payload.tag.eq(tag)]
             for k in range(p.num_fields):
                 group, unit = divmod(k, fold)
-                m.d.sync += self.o.payload.dv[k].eq(
-                    group_dv[unit] if group == groups - 1 else dv[k])
+                m.d.sync += self.o.payload.dv[k].eq(sums[unit] if group == groups - 1 else dv[k])
         with m.Elif(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
         with m.If(self.i.valid & self.i.ready):
             m.d.sync += [work.eq(self.i.payload), busy.eq(1), g.eq(0)]
-        return m
 
 
 class PatchDistance(wiring.Component):

@@ -1,7 +1,9 @@
 """Feature extraction: a framed pixel stream in, one PFV per pixel out.
 
-TakePatch -> PatchBinarizer -> HammingDistance -> SigmaThreshold, the tag of
-each pixel (row, col, first, last, border, error) carried alongside. Border
+TakePatch -> PatchBinarizer -> HammingDistance -> SkidBuffer -> SigmaThreshold,
+the tag of each pixel (row, col, first, last, border, error) carried
+alongside; the skid buffer (a cycle) keeps the threshold's stall chain apart
+from the distance's and the binarizer's. Border
 pixels get PFV = 0 (docs/spec.md section 1); a malformed frame ends in an
 item with `error` (model.video). One pixel per clock with params.fold = K;
 with fold < K one pixel every C = ceil(K / fold) clocks (params.cycles_per_pixel).
@@ -21,6 +23,7 @@ from amaranth.lib.wiring import In, Out
 from .distance import PatchDistance, dictionary_init
 from .layouts import (field_load_layout, pfv_layout, pixel_tag_layout, video_layout,
                       video_status_signature)
+from .skid import SkidBuffer
 from .take_patch import TakePatch
 from .threshold import SigmaThreshold
 
@@ -54,7 +57,8 @@ class FeatureExtractor(wiring.Component):
                                        double_buffered=True, config_domain=config_domain)
         self._threshold = SigmaThreshold(params, tag=tag)
         self.cycles_per_pixel = params.cycles_per_pixel
-        self.latency = self._take.latency + self._distance.latency + self._threshold.latency
+        self.latency = (self._take.latency + self._distance.latency + SkidBuffer.latency +
+                        self._threshold.latency)
         super().__init__({
             "i": In(stream.Signature(video_layout(params))),
             "o": Out(stream.Signature(pfv_layout(params, tag))),
@@ -78,8 +82,10 @@ class FeatureExtractor(wiring.Component):
         m.submodules.take = take = self._take
         m.submodules.distance = distance = self._distance
         m.submodules.threshold = threshold = self._threshold
+        m.submodules.skid = skid = SkidBuffer(threshold.i.payload.shape())
         wiring.connect(m, take.o, distance.i)
-        wiring.connect(m, distance.o, threshold.i)
+        wiring.connect(m, distance.o, skid.i)
+        wiring.connect(m, skid.o, threshold.i)
 
         pending = Signal()                   # a commit waits for the frame boundary
         boundary = ~take.status.in_frame & ~distance.busy

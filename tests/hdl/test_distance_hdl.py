@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from brfcore import CoreParams
+from brfcore.hdl.binarize import PatchBinarizer
 from brfcore.hdl.distance import HammingDistance, PatchDistance
 from brfcore.model import DictionaryError
 from brfcore.sim.cases import distance_case, reload_writes, run_case
@@ -53,6 +54,16 @@ def test_cycle_model(params, dictionary, camera):
     assert_matches(case, result)
 
 
+def test_stage_latencies(params):
+    """docs/spec.md section 9: the binarizer 3, the distance 2 unfolded and
+    C + 2 folded, the patch sum and the popcounts split at half their trees."""
+    assert PatchBinarizer.latency == 3 and PatchBinarizer(params).group_size == 4
+    assert HammingDistance(params).latency == 2 and HammingDistance(params).part_bits == 4
+    assert HammingDistance(params.replace(fold=20)).latency == 5 + 2
+    assert PatchDistance(params).latency == 5
+    assert PatchBinarizer(CoreParams(patch_size=8)).group_size == 8      # 64 = 8 x 8
+
+
 @pytest.mark.parametrize("w, k, pixel_bits, fold", [
     (2, 1, 8, 1), (3, 7, 8, 7), (3, 7, 8, 3), (4, 100, 10, 20), (4, 16, 8, 1), (5, 256, 8, 256),
     (6, 33, 16, 32), (8, 4, 8, 4)])
@@ -80,8 +91,8 @@ def test_folded_cycle_model(fold, params, dictionary, camera):
     c = -(-100 // fold)
     assert dut.cycles_per_patch == folded.cycles_per_pixel == c
     n = len(case.expected["o"])
-    # the binarizer's two stages take the first patches at once, then one each C cycles
-    buffered = 1 + (c > 1) * 2
+    # the binarizer's stages take the first patches at once, then one each C cycles
+    buffered = 1 + (c > 1) * PatchBinarizer.latency
     assert result.input_cycles == list(range(buffered)) + [
         buffered - 1 + (j - buffered + 1) * c for j in range(buffered, n)]
     assert result.output_cycles["o"] == [j * c + dut.latency for j in range(n)]
