@@ -2,7 +2,7 @@
 
 from amaranth.hdl import Cat, Signal, Value
 
-__all__ = ["tree_sum", "popcount", "first_code", "column_counts"]
+__all__ = ["tree_sum", "popcount", "first_code", "column_counts", "times_constant"]
 
 
 def tree_sum(values):
@@ -59,3 +59,21 @@ def column_counts(m, vectors, name="count"):
         w += 1
     bits = [column[0] for column in planes]
     return [Cat(*(plane[j] for plane in bits)) for j in range(width)]
+
+
+def times_constant(value, k, plus=0):
+    """value * k + plus for a constant k >= 0: shifted copies of value, added
+    and subtracted by the canonical signed digits of k, in one sum (for k = 640
+    and a plus: three operands, one carry-save level and one carry chain)."""
+    terms, shift = [], 0
+    while k:
+        if k & 1:
+            digit = 2 - (k & 3)                    # +1, or -1 when the next bit is set too
+            terms.append((digit, value << shift))
+            k -= digit
+        k >>= 1
+        shift += 1
+    total = Value.cast(plus)
+    for digit, term in terms:
+        total = total + term if digit > 0 else total - term
+    return total

@@ -48,6 +48,7 @@ from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import data, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
+from .arith import times_constant
 from .layouts import checked_layout, iv_form_layout, iv_strip_signature
 
 __all__ = ["IntegralVectorCalculator", "LATENCY"]
@@ -90,8 +91,9 @@ class IntegralVectorCalculator(wiring.Component):
         wr, rd = table.write_port(), table.read_port(transparent_for=())
 
         def slot_base(row):
-            """Word of H[row, 1]: (row mod iv_rows) * iv_cols."""
-            return (row[:slot_bits] if slot_bits else 0) * cols
+            """Word of H[row, 1]: (row mod iv_rows) * iv_cols, by shifts and adds (a
+            multiplier block is slow without its registers)."""
+            return times_constant(row[:slot_bits], cols) if slot_bits else 0
 
         # -- formation: H[g, x + 1] = H[g, x] + cell(g, x), a word a cycle ------------
         busy = Signal()                                # a request's reads are under way

@@ -56,11 +56,11 @@ for both: LATENCY + B cycles of the calculator (7 + its B reads).
 Legal: everything CoreParams allows.
 """
 
-from amaranth.hdl import Module, Mux, Signal, Value, signed, unsigned
+from amaranth.hdl import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .arith import column_counts, tree_sum
+from .arith import column_counts, times_constant, tree_sum
 from .banked_ram import BankedRam, banked_read_signature
 from .layouts import checked_layout, iv_strip_signature, result_layout
 
@@ -81,24 +81,6 @@ def summer_cycles(quadrant_sizes, lanes):
         quadrant_sizes = [(0, 0)] * 4
     return QuadrantSummer.latency + sum(rows * -(-cols // lanes) if rows and cols else 1
                                         for rows, cols in quadrant_sizes)
-
-
-def _times(value, k, plus=0):
-    """value * k + plus for a constant k >= 0: shifted copies of value, added
-    and subtracted by the canonical signed digits of k, in one sum (for k = 640
-    and a plus: three operands, one carry-save level and one carry chain)."""
-    terms, shift = [], 0
-    while k:
-        if k & 1:
-            digit = 2 - (k & 3)                    # +1, or -1 when the next bit is set too
-            terms.append((digit, value << shift))
-            k -= digit
-        k >>= 1
-        shift += 1
-    total = Value.cast(plus)
-    for digit, term in terms:
-        total = total + term if digit > 0 else total - term
-    return total
 
 
 class QuadrantSummer(wiring.Component):
@@ -212,10 +194,10 @@ class QuadrantSummer(wiring.Component):
                     wrap, less = b.less >= 0, b.less.as_unsigned()[:width]
                     m.d.sync += [e.slot.eq(Mux(wrap, less, b.row)),
                                  e.at_end.eq(Mux(wrap, less == slots - 1, b.row == slots - 1)),
-                                 e.addr.eq(Mux(wrap, _times(less, stride, b.ca),
-                                               _times(b.row, stride, b.ca)))]
+                                 e.addr.eq(Mux(wrap, times_constant(less, stride, b.ca),
+                                               times_constant(b.row, stride, b.ca)))]
                 else:
-                    m.d.sync += e.addr.eq(_times(b.row, stride, b.ca))
+                    m.d.sync += e.addr.eq(times_constant(b.row, stride, b.ca))
                 one_read, one_row = b.cols <= lanes, b.rows == 1
                 m.d.sync += [e.empty.eq(b.empty), e.rows.eq(b.rows), e.one_row.eq(one_row),
                              e.cols.eq(b.cols), e.one_read.eq(one_read),
