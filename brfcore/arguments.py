@@ -1,5 +1,6 @@
 """What every command's argument hooks share: argument types, the dictionary
-option, the benchmark parsers and the output of a command's document.
+option, the benchmark parsers, the output of a command's document, warnings
+on stderr and the signals that stop a long run cleanly (StopSignals).
 
 The `brfcore` command (cli.py) is built from hooks: `brfcore.flows.cli` and
 each application's `cli` module define `add_commands(subparsers)` and
@@ -8,6 +9,8 @@ each application's `cli` module define `add_commands(subparsers)` and
 
 import argparse
 import json
+import math
+import signal
 import sys
 import time
 
@@ -15,22 +18,77 @@ from .driver import BACKENDS
 from .model import Dictionary, default_dictionary
 from .sim import SIMULATORS
 
-__all__ = ["BACKENDS", "SIMULATORS", "size", "dictionary", "emit", "add_bench",
-           "add_sequences", "Progress"]
+__all__ = ["BACKENDS", "SIMULATORS", "size", "positive", "at_least", "fraction",
+           "dictionary", "load_dictionary", "warn", "emit", "add_bench", "add_sequences",
+           "Progress", "StopSignals"]
 
 
 def size(text):
-    """WIDTHxHEIGHT as (width, height)."""
+    """WIDTHxHEIGHT as (width, height), both at least 1."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"size {text!r} is not WIDTHxHEIGHT") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"size {text!r}: allowed a width and a height >= 1")
     return w, h
+
+
+def at_least(low):
+    """An argument type: an integer >= `low`."""
+    def integer(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} is out of range: allowed an integer "
+                                             f">= {low}")
+        return value
+    integer.__name__ = f"integer >= {low}"
+    return integer
+
+
+def positive(text):
+    """An argument type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is out of range: allowed a number > 0")
+    return value
+
+
+def fraction(text):
+    """An argument type: a probability 0 <= p < 1 (of a pause on a stream:
+    1 would never let a transfer happen)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f"{text} is out of range: allowed 0 <= p < 1")
+    return value
+
+
+def warn(text):
+    """One warning line on stderr."""
+    print(f"brfcore: warning: {text}", file=sys.stderr, flush=True)
+
+
+def load_dictionary(path):
+    """The dictionary file at `path`, its degenerate fields (all zero, all
+    one, duplicates) told on stderr: they are legal but waste a field."""
+    d = Dictionary.load(path)
+    for problem in d.degenerate():
+        warn(f"{path}: {problem}")
+    return d
 
 
 def dictionary(path, params):
     """The dictionary at `path` (default: the embedded one), checked against `params`."""
-    return (Dictionary.load(path) if path else default_dictionary()).check(params)
+    return (load_dictionary(path) if path else default_dictionary()).check(params)
 
 
 def emit(doc, as_json, text=None):
@@ -80,3 +138,39 @@ class Progress:
         if done >= self.total:
             self.stream.write("\n")
         self.stream.flush()
+
+
+class StopSignals:
+    """SIGINT (Ctrl-C) and SIGTERM (kill) asked to stop a long run between two
+    of its steps, so that its files are finished: inside `with StopSignals()
+    as stop`, the first such signal sets `stop.signal` (a loop checks it
+    after each step), a second one raises KeyboardInterrupt at once. The
+    handlers are installed only in the main thread (elsewhere nothing changes)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signal, self._old = None, {}
+
+    def _handle(self, signum, frame):
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signal.Signals(signum)
+        print(f"\nbrfcore: {self.signal.name}: stopping after this frame (again: at once)",
+              file=sys.stderr, flush=True)
+
+    def __enter__(self):
+        try:
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        except ValueError:                             # not the main thread
+            self._old = {}
+        return self
+
+    def __exit__(self, *exc):
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+
+    @property
+    def exit_code(self):
+        """128 + the signal's number (the shell's convention), 0 without one."""
+        return 128 + int(self.signal) if self.signal is not None else 0

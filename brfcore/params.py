@@ -6,6 +6,7 @@ integer semantics of docs/spec.md, so that no other module computes a width of
 its own.
 """
 
+import math
 from dataclasses import dataclass, field, fields, replace
 from fractions import Fraction
 
@@ -164,11 +165,11 @@ class CoreParams:
                 f"than a patch: allowed {self.patch_size}..4096 (patch_size) on each side")
         if isinstance(self.sparsity, bool) or not isinstance(self.sparsity, (int, float)):
             raise TypeError(f"sparsity must be a number, not {self.sparsity!r}")
-        m = Fraction(self.sparsity)
-        if not -_SPARSITY_LIMIT <= m < _SPARSITY_LIMIT:
+        if not math.isfinite(self.sparsity) or \
+                not -_SPARSITY_LIMIT <= Fraction(self.sparsity) < _SPARSITY_LIMIT:
             raise ValueError(f"sparsity = {self.sparsity} is out of range: allowed "
                              f"-{_SPARSITY_LIMIT} <= m < {_SPARSITY_LIMIT}")
-        scaled = m * (1 << self.sparsity_frac_bits)
+        scaled = Fraction(self.sparsity) * (1 << self.sparsity_frac_bits)
         if scaled.denominator != 1:
             raise ValueError(
                 f"sparsity = {self.sparsity} is not exact in {self.sparsity_frac_bits} "

@@ -20,6 +20,7 @@ import sys
 from dataclasses import dataclass
 
 from . import __version__
+from .outputs import write_text
 from .params import CoreParams
 from .spec import MAGIC, MAP_REVISION, TAG_BITS
 
@@ -530,8 +531,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     text = render_markdown() if args.markdown else render_c_header()
     if args.output:
-        with open(args.output, "w") as f:
-            f.write(text)
+        write_text(args.output, text)
     else:
         sys.stdout.write(text)
 

@@ -24,6 +24,30 @@ class QuantizedClassifier:
     bias: np.ndarray
     classes: np.ndarray
 
+    def __post_init__(self):
+        """Whole numbers only (a float array of whole values is taken as
+        int64), and one class name per row of the matrix."""
+        for name, what in (("coefs", "coefficient"), ("bias", "bias")):
+            arr = np.asarray(getattr(self, name))
+            if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer) or
+                                         np.issubdtype(arr.dtype, np.floating)):
+                raise ValueError(f"{name} must be integers, not {arr.dtype}")
+            if np.issubdtype(arr.dtype, np.floating):
+                bad = np.flatnonzero(~np.isfinite(arr) | (arr != np.round(arr)))
+                if bad.size:
+                    at = np.unravel_index(bad[0], arr.shape)
+                    raise ValueError(f"a {what} is not a whole number: {float(arr[at])} at "
+                                     f"{list(map(int, at))} (the class matrix holds "
+                                     f"integers)")
+                if arr.size and np.abs(arr).max() >= 2.0 ** 62:
+                    raise ValueError(f"a {what} is out of range: {np.abs(arr).max():g}")
+                object.__setattr__(self, name, arr.astype(np.int64))
+        coefs, classes = np.asarray(self.coefs), np.asarray(self.classes)
+        rows = coefs.shape[0] if coefs.ndim else 0
+        if classes.ndim != 1 or len(classes) != rows:
+            raise ValueError(f"{classes.size} class names for the class matrix's {rows} rows: "
+                             f"allowed one per row")
+
     def check(self, params):
         coefs, bias = np.asarray(self.coefs), np.asarray(self.bias)
         if coefs.ndim != 2 or coefs.shape[1] != params.feature_len:

@@ -12,7 +12,7 @@ import numpy as np
 
 from .classify import labels_of
 from .extract import extract_pfv
-from .store import group_results
+from .pool import check_requests, pool_features
 
 __all__ = ["FrameResult", "model_results", "drop_unwanted", "first_difference"]
 
@@ -29,18 +29,49 @@ class FrameResult:
         return len(self.errors)
 
 
+# requests pooled and classified at a time by model_results (their FVs: 4K int64 each)
+CHUNK = 4096
+
+
 def model_results(params, dictionary, classifier, frames, groups, wants, *, table=None):
-    """[FrameResult] of the golden model. `table`: a prebuilt ActivationTable
-    of `dictionary` (else extract_pfv builds one per frame)."""
-    volumes = [extract_pfv(frame, dictionary, params, table=table) for frame in frames]
-    results = [_frame_result(classifier, fvs, codes)
-               for fvs, codes in group_results(volumes, groups, params)]
-    return drop_unwanted(results, wants)
+    """[FrameResult] of the golden model: those of store.group_results over
+    the frames' PFV volumes, classified, the FVs not wanted zeroed
+    (drop_unwanted). `table`: a prebuilt ActivationTable of `dictionary`
+    (else extract_pfv builds one per frame).
+
+    In bounded memory: one frame's PFV volume at a time, its requests
+    pooled (pool.pool_features, in tiles) and classified CHUNK at a time,
+    and the FVs kept only where they are wanted (the (N, 4K) array of a
+    frame is np.zeros, which the operating system maps only where written)."""
+    if len(groups) > len(frames):
+        raise ValueError(f"{len(groups)} request groups for {len(frames)} frames: "
+                         f"allowed one group per frame")
+    results = []
+    for n, frame in enumerate(frames):
+        volume = extract_pfv(frame, dictionary, params, table=table)
+        if n < len(groups):
+            results.append(_frame_result(params, classifier, volume, groups[n], wants[n]))
+    return results
 
 
-def _frame_result(classifier, fvs, codes):
-    """A FrameResult, the likelihoods computed once for the labels too."""
-    likelihoods = classifier.likelihoods(fvs)
+def _frame_result(params, classifier, volume, rects, want):
+    """The FrameResult of one group of requests over one PFV volume."""
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    codes = check_requests(rects, volume.shape[:2], params)
+    count = len(rects)
+    want = np.broadcast_to(np.asarray(want, bool), (count,))
+    fvs = np.zeros((count, params.feature_len), np.int64)
+    likelihoods = np.zeros((count, len(np.asarray(classifier.bias))), np.int64)
+    for start in range(0, count, CHUNK):
+        part = slice(start, min(count, start + CHUNK))
+        good = codes[part] == 0
+        chunk = np.zeros((part.stop - start, params.feature_len), np.int64)
+        if good.any():
+            chunk[good] = pool_features(volume, rects[part][good], params)
+        likelihoods[part] = classifier.likelihoods(chunk)
+        keep = want[part]
+        if keep.any():
+            fvs[start + np.flatnonzero(keep)] = chunk[keep]
     return FrameResult(fvs, likelihoods, labels_of(likelihoods), codes.astype(np.int64))
 
 

@@ -67,6 +67,35 @@ class Dictionary(JsonFile):
                 f"parameters are W = {params.patch_size}, K = {params.num_fields}")
         return self
 
+    def degenerate(self):
+        """What is legal but suspect in this dictionary, one sentence each:
+        fields of all zeros (no patch has that code: a patch's brightest
+        pixel is never below its mean, so the field only counts a code's
+        ones) and fields that duplicate an earlier one (their PFV bits are
+        always equal: two all-ones fields, for instance). A single all-ones
+        field is not listed: it is the flat patch's code, the field k-means
+        learns for flat regions (the embedded dictionary's field 5). Empty
+        when there is nothing to tell."""
+        found = []
+
+        def listed(indices):
+            return ", ".join(map(str, indices[:8])) + (" ..." if len(indices) > 8 else "")
+
+        zeros = np.flatnonzero(self.fields == 0).tolist()
+        if zeros:
+            found.append(f"field{'s' if len(zeros) > 1 else ''} {listed(zeros)} all zeros "
+                         f"(no patch has that code)")
+        seen, copies = {}, []
+        for k, f in enumerate(self.fields.tolist()):
+            if f in seen:
+                copies.append(f"{k} = {seen[f]}")
+            else:
+                seen[f] = k
+        if copies:
+            found.append(f"{len(copies)} duplicate field{'s' if len(copies) > 1 else ''} "
+                         f"({listed(copies)}: always the same PFV bit)")
+        return found
+
     def bits(self):
         """The fields as a (K, W, W) array of 0/1."""
         w = self.patch_size

@@ -2,6 +2,8 @@
 
 import json
 
+from ..outputs import write_text
+
 __all__ = ["read_document", "JsonFile"]
 
 
@@ -24,8 +26,8 @@ class JsonFile:
     """save(path) and load(path) for a class with to_json() and from_json(text)."""
 
     def save(self, path):
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(self.to_json() + "\n")
+        """Write the file (through a temporary name: brfcore.outputs)."""
+        write_text(path, self.to_json() + "\n")
 
     @classmethod
     def load(cls, path):

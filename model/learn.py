@@ -13,7 +13,10 @@ from .binarize import patch_codes
 from .dictionary import Dictionary
 from .images import TRAINING_IMAGES, training_images
 
-__all__ = ["sample_codes", "learn_dictionary"]
+__all__ = ["MAX_PATCHES", "sample_codes", "learn_dictionary"]
+
+# patches sampled at most: 16 bytes each while they are drawn (800 MB)
+MAX_PATCHES = 50_000_000
 
 
 def sample_codes(images, params, num_patches, rng):
@@ -36,9 +39,10 @@ def learn_dictionary(params, *, images=None, image_names=TRAINING_IMAGES,
     their cluster holds, largest first.
     """
     from sklearn.cluster import KMeans
-    if num_patches < params.num_fields:
-        raise ValueError(f"num_patches = {num_patches} is out of range: allowed "
-                         f"{params.num_fields} (K) or more")
+    if isinstance(num_patches, bool) or not isinstance(num_patches, (int, np.integer)) or \
+            not params.num_fields <= num_patches <= MAX_PATCHES:
+        raise ValueError(f"num_patches = {num_patches!r} is out of range: allowed "
+                         f"{params.num_fields} (K) .. {MAX_PATCHES:,} (MAX_PATCHES)")
     rng = np.random.default_rng(seed)
     sources = list(image_names) if images is None else f"{len(images)} given images"
     images = training_images(image_names) if images is None else images

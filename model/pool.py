@@ -11,8 +11,8 @@ import numpy as np
 from ..spec import RequestError
 from .extract import unpack_pfv
 
-__all__ = ["RequestError", "check_requests", "fits_request_fields", "IntegralVolume", "pool_features", "quadrants",
-           "sliding_windows"]
+__all__ = ["RequestError", "check_requests", "fits_request_fields", "IntegralVolume",
+           "pool_features", "POOL_BYTES", "quadrants", "sliding_windows"]
 
 
 def _as_rects(rects):
@@ -58,15 +58,30 @@ def quadrants(rects):
     ], axis=1)
 
 
+def _check_volume(volume, params):
+    volume = np.asarray(volume)
+    nbytes = (params.num_fields + 7) // 8
+    if volume.dtype != np.uint8 or volume.ndim != 3 or volume.shape[2] != nbytes:
+        raise ValueError(f"a PFV volume is (H, X, {nbytes}) uint8, not "
+                         f"{volume.shape} {volume.dtype}")
+    return volume
+
+
+def _refuse_bad(rects, shape, params):
+    """ValueError naming the first rectangle with an error, if any."""
+    errors = check_requests(rects, shape, params)
+    if errors.any():
+        bad = int(np.flatnonzero(errors)[0])
+        raise ValueError(f"rectangle {bad} {rects[bad].tolist()} is invalid: "
+                         f"{RequestError(errors[bad]).name} (frame {tuple(shape)}, "
+                         f"max_quadrant {params.max_quadrant})")
+
+
 class IntegralVolume:
     """Integral images of the K feature maps: a quadrant sum costs four reads."""
 
     def __init__(self, volume, params):
-        volume = np.asarray(volume)
-        nbytes = (params.num_fields + 7) // 8
-        if volume.dtype != np.uint8 or volume.ndim != 3 or volume.shape[2] != nbytes:
-            raise ValueError(f"a PFV volume is (H, X, {nbytes}) uint8, not "
-                             f"{volume.shape} {volume.dtype}")
+        volume = _check_volume(volume, params)
         self.params = params
         self.shape = volume.shape[:2]
         bits = unpack_pfv(volume, params.num_fields)
@@ -77,12 +92,7 @@ class IntegralVolume:
     def features(self, rects):
         """(N, 4K) int64 feature vectors; raises ValueError on any bad rectangle."""
         rects = _as_rects(rects)
-        errors = check_requests(rects, self.shape, self.params)
-        if errors.any():
-            bad = int(np.flatnonzero(errors)[0])
-            raise ValueError(f"rectangle {bad} {rects[bad].tolist()} is invalid: "
-                             f"{RequestError(errors[bad]).name} (frame {self.shape}, "
-                             f"max_quadrant {self.params.max_quadrant})")
+        _refuse_bad(rects, self.shape, self.params)
         q = quadrants(rects)
         ra, rb, ca, cb = (q[..., i] for i in range(4))
         t = self.table
@@ -90,13 +100,61 @@ class IntegralVolume:
         return np.minimum(sums, self.params.fv_max).reshape(len(rects), -1)
 
 
-def pool_features(volume, rects, params):
-    """FVs of a list of rectangles over one PFV volume."""
-    return IntegralVolume(volume, params).features(rects)
+# the integral tables pool_features builds at a time, at most (bytes)
+POOL_BYTES = 64 << 20
+
+
+def _integral_bytes(rows, cols, params):
+    """Bytes IntegralVolume takes for a rows x cols volume: the unpacked bits
+    (bool) and the (rows + 1) x (cols + 1) x K int32 table."""
+    k = params.num_fields
+    return rows * cols * k + (rows + 1) * (cols + 1) * k * 4
+
+
+def pool_features(volume, rects, params, *, max_bytes=None):
+    """FVs of a list of rectangles over one PFV volume: IntegralVolume's,
+    in bounded memory. A volume whose integral table exceeds `max_bytes` is
+    pooled in tiles: the requests grouped by the T x T cell of their top-left
+    corner, each group summed over an integral table of the part of the
+    volume it covers (T chosen so that a cell and the largest request fit in
+    `max_bytes`, default POOL_BYTES). The sums are exact, so the FVs are
+    those of the whole table; ValueError for a bad rectangle, or one too
+    large for `max_bytes`."""
+    max_bytes = POOL_BYTES if max_bytes is None else max_bytes
+    rects = _as_rects(rects)
+    volume = _check_volume(volume, params)
+    shape = volume.shape[:2]
+    _refuse_bad(rects, shape, params)
+    if len(rects) == 0:
+        return np.zeros((0, params.feature_len), np.int64)
+    if _integral_bytes(*shape, params) <= max_bytes:
+        return IntegralVolume(volume, params).features(rects)
+    side = int(max((rects[:, 2] - rects[:, 0]).max(), (rects[:, 3] - rects[:, 1]).max())) + 1
+    per_pixel = 5 * params.num_fields                  # the bits and the table, per pixel
+    cell = int(np.sqrt(max_bytes / per_pixel)) - side - 1
+    if cell < 1:
+        raise ValueError(f"a request of {side} x {side} pixels needs an integral table of "
+                         f"{_integral_bytes(side, side, params) / 2 ** 20:.0f} MiB: above "
+                         f"max_bytes = {max_bytes / 2 ** 20:.0f} MiB")
+    keys = (rects[:, 0] // cell) * (shape[1] // cell + 1) + rects[:, 1] // cell
+    order = np.argsort(keys, kind="stable")
+    bounds = np.flatnonzero(np.diff(keys[order])) + 1
+    out = np.empty((len(rects), params.feature_len), np.int64)
+    for group in np.split(order, bounds):
+        part = rects[group]
+        r0, c0 = part[:, 0].min(), part[:, 1].min()
+        r1, c1 = part[:, 2].max() + 1, part[:, 3].max() + 1
+        tile = IntegralVolume(volume[r0:r1, c0:c1], params)
+        out[group] = tile.features(part - np.array([r0, c0, r0, c0]))
+    return out
 
 
 def sliding_windows(shape, window, step):
-    """(N, 4) inclusive corners of window x window boxes every `step` pixels."""
+    """(N, 4) inclusive corners of window x window boxes every `step` pixels
+    (both integers >= 1)."""
+    for name, value in (("window", window), ("step", step)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
     h, w = shape
     rows = np.arange(0, h - window + 1, step)
     cols = np.arange(0, w - window + 1, step)

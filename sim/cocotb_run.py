@@ -61,8 +61,21 @@ def verilator():
     return str(Path(_verilator_shim()) / "verilator")
 
 
+# a Verilog-2005 simple identifier (IEEE 1364-2005 section 3.7.1), up to 1024 characters
+MODULE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_$]{0,1023}$")
+
+
+def check_module_name(name):
+    """`name` if it is a Verilog identifier, else ValueError (before yosys
+    fails on it)."""
+    if not isinstance(name, str) or not MODULE_NAME.match(name):
+        raise ValueError(f"module name {name!r}: allowed a Verilog identifier (a letter or _, "
+                         f"then letters, digits, _ or $)")
+    return name
+
+
 def emit_verilog(component, name="top"):
-    return verilog.convert(component, name=name, emit_src=False)
+    return verilog.convert(component, name=check_module_name(name), emit_src=False)
 
 
 _TIME_ZERO = re.compile(r"reg (\\\$auto\$verilog_backend\.cc:\d+:dump_module\$\d+) +\s*= 0;")

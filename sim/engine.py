@@ -39,6 +39,14 @@ class BenchConfig:
     constants: dict = field(default_factory=dict)    # {top-level input: value} held throughout
     lanes: bool = False         # each input port driven on its own
 
+    def __post_init__(self):
+        for name in ("idle", "backpressure"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not 0 <= value < 1:
+                raise ValueError(f"{name} = {value!r} is out of range: allowed 0 <= p < 1 "
+                                 f"(at 1 no transfer would ever happen)")
+
     def to_json(self):
         return {"inputs": [[item[0], _hex(item[1]), *item[2:]] for item in self.inputs],
                 "outputs": self.outputs,

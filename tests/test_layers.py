@@ -16,7 +16,7 @@ FOLDERS = {"brfcore": "brfcore", "hdl": "brfcore.hdl", "model": "brfcore.model",
 # bottom to top; a module may import from its own rank and the ranks below it
 LAYERS = [
     ("bottom", ["brfcore", "brfcore.params", "brfcore.spec", "brfcore.registers",
-                "brfcore.programs"]),
+                "brfcore.programs", "brfcore.outputs"]),
     ("model and hdl", ["brfcore.model", "brfcore.hdl"]),
     ("sim", ["brfcore.sim"]),
     ("driver", ["brfcore.driver"]),

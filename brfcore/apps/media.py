@@ -1,5 +1,5 @@
 """What the applications read and write: videos and annotated sequences
-(images: model.images.load_image).
+(images: model.images.read_image; output files: brfcore.outputs).
 
 Videos: a folder of frames or a video file FFmpeg decodes (imageio's
 PyAV plugin), and an annotated video written back. Sequences: folders in the
@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.images import to_grey
+from ..model.images import read_image, to_grey
+from ..outputs import Output
 
 __all__ = ["read_frames", "source_fps", "VideoWriter", "IMAGE_SUFFIXES",
            "DEFAULT_FPS", "find_sequences", "load_annotations", "load_sequence"]
@@ -41,8 +42,7 @@ def read_frames(source):
         files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
             raise OSError(f"no image ({', '.join(IMAGE_SUFFIXES)}) in {source}")
-        from skimage.io import imread
-        return len(files), (to_grey(imread(p)) for p in files)
+        return len(files), (read_image(p) for p in files)
     if not source.is_file():
         raise OSError(f"{source}: no such file or folder")
     _pyav()
@@ -100,19 +100,24 @@ class VideoWriter:
     """RGB frames to a video file through imageio's PyAV plugin: H.264 for
     .mp4, .mkv, .mov and .avi, VP9 for .webm, both 4:2:0 (yuv420p), so odd
     frame sizes are padded by one pixel at the right / bottom; other names are
-    refused. The file is opened on the first frame."""
+    refused. The name is checked when the writer is made; the video is
+    written to NAME.partial.SUFFIX beside it (brfcore.outputs.Output), opened
+    on the first frame and renamed into place by close(): a run that is
+    killed leaves no half-written file under the name."""
 
     CODECS = {".mp4": "libx264", ".mkv": "libx264", ".mov": "libx264", ".avi": "libx264",
               ".webm": "libvpx-vp9"}
 
     def __init__(self, path, fps=DEFAULT_FPS):
         self.path, self.fps, self.frames, self._file = Path(path), float(fps), 0, None
-        if not self.fps > 0:
-            raise ValueError(f"fps = {fps}: allowed > 0")
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"fps = {fps}: allowed a number > 0")
         if self.path.suffix.lower() not in self.CODECS:
             raise ValueError(f"{self.path}: allowed a video name ending in "
                              f"{', '.join(self.CODECS)}")
         _pyav()
+        self._out = Output(self.path, None, partial=self.path.with_name(
+            f"{self.path.stem}.partial{self.path.suffix}"))
 
     def write(self, rgb):
         import imageio.v3 as iio
@@ -120,18 +125,22 @@ class VideoWriter:
         h, w = rgb.shape[:2]
         rgb = np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
         if self._file is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = iio.imopen(self.path, "w", plugin="pyav")
+            self._file = iio.imopen(self._out.temp, "w", plugin="pyav")
             self._file.init_video_stream(self.CODECS[self.path.suffix.lower()],
                                          fps=self.fps,
                                          pixel_format="yuv420p")
         self._file.write_frame(rgb)
         self.frames += 1
 
-    def close(self):
+    def close(self, failed=False):
+        """Finish the video and rename it into place (no frame: no file);
+        with `failed`, to NAME.partial.SUFFIX beside it instead (that path)."""
         if self._file is not None:
             self._file.close()
             self._file = None
+            return self._out.keep_partial() if failed else self._out.commit()
+        if not self._out.done:
+            self._out.discard()
 
     def __enter__(self):
         return self
@@ -152,18 +161,49 @@ def find_sequences(data):
     return found
 
 
+def _numbers(path, count, what):
+    """The rows of a text file of `count` comma-separated numbers per line
+    (blank lines and `#` comments skipped), as an (N, count) float array;
+    ValueError naming the file and the line otherwise."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file (expected {what} per line)") from None
+    rows = []
+    for n, line in enumerate(lines, 1):
+        line = line.split("#")[0]
+        if not line.strip():
+            continue
+        try:
+            row = [float(v) for v in line.split(",")]
+        except ValueError:
+            row = []
+        if len(row) != count or not np.isfinite(row).all():
+            raise ValueError(f"{path}:{n}: expected {what}, not {line.strip()[:60]!r}")
+        rows.append(row)
+    return np.array(rows, np.float64).reshape(-1, count)
+
+
 def _boxes(path):
-    return np.loadtxt(path, delimiter=",", ndmin=2).astype(np.float64)
+    return _numbers(path, 4, "x,y,w,h (four numbers)")
 
 
 def load_annotations(folder, max_frames=None):
-    """{"name", "first", "gt" (F, 4), "published" [(F, 4)]} of one folder, no images."""
+    """{"name", "first", "gt" (F, 4), "published" [(F, 4)]} of one folder, no
+    images; ValueError naming the file and line of a malformed row."""
     folder = Path(folder)
     name = folder.name
-    first, last = (int(v) for v in (folder / f"{name}_frames.txt").read_text().split(","))
-    gt = _boxes(folder / f"{name}_gt.txt")
+    frames_file = folder / f"{name}_frames.txt"
+    span = _numbers(frames_file, 2, "first,last (two frame numbers)")
+    if len(span) != 1 or (span != np.round(span)).any() or span[0, 1] < span[0, 0]:
+        raise ValueError(f"{frames_file}: expected one line first,last (whole numbers, "
+                         f"first <= last)")
+    first, last = (int(v) for v in span[0])
+    gt_file = folder / f"{name}_gt.txt"
+    gt = _boxes(gt_file)
     if len(gt) != last - first + 1:
-        raise ValueError(f"{name}: {len(gt)} ground-truth rows for frames {first}..{last}")
+        raise ValueError(f"{gt_file}: {len(gt)} ground-truth rows for frames {first}..{last} "
+                         f"({frames_file.name})")
     count = len(gt) if max_frames is None else min(len(gt), max_frames)
     published = [_boxes(p)[:count] for p in sorted(folder.glob(f"{name}_MIL_TR*.txt"))]
     return {"name": name, "first": first, "gt": gt[:count], "published": published}
@@ -171,10 +211,9 @@ def load_annotations(folder, max_frames=None):
 
 def load_sequence(folder, max_frames=None):
     """load_annotations(folder) and "frames" [uint8], the grey images."""
-    from skimage.io import imread
     seq = load_annotations(folder, max_frames)
     images = Path(folder) / "imgs"
     first = seq["first"]
-    seq["frames"] = [to_grey(imread(images / f"img{k:05d}.png"))
+    seq["frames"] = [read_image(images / f"img{k:05d}.png")
                      for k in range(first, first + len(seq["gt"]))]
     return seq

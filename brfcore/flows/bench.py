@@ -33,6 +33,8 @@ def _median_ms(fn, repeat):
 def bench_model(args):
     """PFV volume of a real 640x512 frame vs scikit-image's LBP (P=8, R=1)."""
     from skimage.feature import local_binary_pattern
+    if isinstance(args.repeat, bool) or not isinstance(args.repeat, int) or args.repeat < 1:
+        raise ValueError(f"repeat = {args.repeat!r} is out of range: allowed an integer >= 1")
     params = CoreParams()
     dictionary = default_dictionary()
     frame = benchmark_frame(params.max_height, params.max_width)

@@ -7,9 +7,9 @@ The work is imported when a command runs, not when the parser is built
 """
 
 import json
-from pathlib import Path
 
-from ..arguments import SIMULATORS, add_bench, dictionary, emit, size
+from ..arguments import SIMULATORS, add_bench, at_least, dictionary, emit, fraction, size, warn
+from ..outputs import check_folder, check_output, replacing, write_text
 from ..params import POOLINGS, CoreParams
 
 __all__ = ["add_commands", "add_benches"]
@@ -17,6 +17,7 @@ __all__ = ["add_commands", "add_benches"]
 
 def cmd_learn(args):
     from ..model import learn_dictionary
+    check_output(args.output)
     params = CoreParams(patch_size=args.patch_size, num_fields=args.fields)
     d = learn_dictionary(params, num_patches=args.patches, seed=args.seed)
     d.save(args.output)
@@ -29,9 +30,15 @@ def cmd_extract(args):
     from ..model import extract_pfv
     from ..model.images import load_image
     params = CoreParams()
+    check_output(args.output, suffixes=(".npy",))
     frame = load_image(args.image)
+    if frame.shape[1] > params.max_width or frame.shape[0] > params.max_height:
+        warn(f"{args.image} is {frame.shape[1]} x {frame.shape[0]}, larger than the core's "
+             f"{params.max_width} x {params.max_height} frame (max_width x max_height): "
+             f"the core would refuse it; this is the model's volume")
     volume = extract_pfv(frame, dictionary(args.dictionary, params), params)
-    np.save(args.output, volume)
+    with replacing(args.output, "wb") as f:
+        np.save(f, volume)
     print(f"wrote {args.output}: PFV volume {volume.shape} uint8 "
           f"(bit k of pixel (r, c) is bit k%8 of volume[r, c, k//8])")
 
@@ -53,23 +60,23 @@ def _core(params, args):
 def cmd_verilog(args):
     from ..hdl.distance import PatchDistance
     from ..hdl.extractor import FeatureExtractor
-    from ..sim.cocotb_run import emit_verilog
+    from ..sim.cocotb_run import check_module_name, emit_verilog
+    name = check_module_name(args.name or f"brfcore_{args.block}")
+    check_output(args.output)
     params = CoreParams(fold=args.fold)
-    name = args.name or f"brfcore_{args.block}"
     if args.block == "core":
         dut = _core(params, args)
     else:
         block = {"distance": PatchDistance, "extract": FeatureExtractor}[args.block]
         dut = block(params, dictionary=dictionary(args.dictionary, params))
-    text = emit_verilog(dut, name=name)
-    with open(args.output, "w") as f:
-        f.write(text)
+    write_text(args.output, emit_verilog(dut, name=name))
     print(f"wrote {args.output}: module {name}")
 
 
 def cmd_quartus(args):
     """The core's Quartus project tree, Platform Designer component and memory images."""
     from .quartus import write_core_project
+    check_folder(args.output)
     params = CoreParams(fold=args.fold)
     out, images, _ = write_core_project(
         _core(params, args), args.output, dictionary=dictionary(args.dictionary, params),
@@ -81,10 +88,10 @@ def cmd_quartus(args):
 
 def cmd_registers(args):
     from ..registers import render_c_header, render_markdown
+    check_output(args.output)
     params = CoreParams()
     text = render_markdown(params) if args.format == "markdown" else render_c_header(params)
-    with open(args.output, "w") as f:
-        f.write(text)
+    write_text(args.output, text)
     print(f"wrote {args.output}")
 
 
@@ -92,13 +99,13 @@ def cmd_resources(args):
     from . import resources
     make = {"extract": resources.resources_extract, "pool": resources.resources_pool,
             "classify": resources.resources_classify, "core": resources.resources_core}[args.what]
+    out = check_folder(args.report) if args.report else None
     doc = make()
-    if args.report:
-        out = Path(args.report)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "resources.json").write_text(json.dumps(doc, indent=2) + "\n")
+    if out:
+        check_folder(out, make=True)
+        write_text(out / "resources.json", json.dumps(doc, indent=2) + "\n")
         if args.what == "core":
-            (out / "resources.md").write_text(resources.resources_markdown(doc))
+            write_text(out / "resources.md", resources.resources_markdown(doc))
     emit(doc, args.json)
 
 
@@ -106,13 +113,13 @@ def cmd_timing(args):
     import sys
     from .timing import timing_markdown, timing_report
     names = None if "all" in args.blocks else args.blocks
+    out = check_folder(args.report) if args.report else None
     doc = timing_report(names, workdir=args.workdir,
                         log=lambda text: print(text, file=sys.stderr, flush=True))
-    if args.report:
-        out = Path(args.report)
-        out.mkdir(parents=True, exist_ok=True)
-        _write_atomically(out / "timing.json", json.dumps(doc, indent=2) + "\n")
-        _write_atomically(out / "timing.md", timing_markdown(doc))
+    if out:
+        check_folder(out, make=True)
+        write_text(out / "timing.json", json.dumps(doc, indent=2) + "\n")
+        write_text(out / "timing.md", timing_markdown(doc))
     if args.json:
         print(json.dumps(doc))
     else:
@@ -136,13 +143,6 @@ def cmd_formal(args):
         raise SystemExit(1)
 
 
-def _write_atomically(path, text):
-    """`text` to `path` through a temporary name in the same folder."""
-    part = path.with_name(path.name + ".part")
-    part.write_text(text)
-    part.replace(path)
-
-
 def _bench(name):
     def run(args):
         from . import bench
@@ -153,7 +153,8 @@ def _bench(name):
 def add_commands(sub):
     p = sub.add_parser("learn", help="learn a dictionary of binary receptive fields")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--patches", type=int, default=1_000_000)
+    p.add_argument("--patches", type=at_least(1), default=1_000_000,
+                   help="random patches clustered (K .. model.learn.MAX_PATCHES)")
     p.add_argument("--fields", type=int, default=100, help="K")
     p.add_argument("--patch-size", type=int, default=4, help="W")
     p.add_argument("--seed", type=int, default=0)
@@ -161,7 +162,7 @@ def add_commands(sub):
 
     p = sub.add_parser("extract", help="PFV volume of an image (golden model) to .npy")
     p.add_argument("image", help="an image file or a bundled image name (camera, ...)")
-    p.add_argument("-o", "--output", required=True)
+    p.add_argument("-o", "--output", required=True, help="the volume's file (.npy)")
     p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one)")
     p.set_defaults(run=cmd_extract)
 
@@ -170,10 +171,11 @@ def add_commands(sub):
     p.add_argument("--fold", type=int, default=None,
                    help="distance, extract: distance units (1..K, default K: a pixel per "
                         "clock)")
-    p.add_argument("--requests", type=int, default=200, help="pool: random rectangles")
-    p.add_argument("--window", type=int, default=64, help="pool: detection window side")
-    p.add_argument("--step", type=int, default=8, help="pool: detection window step")
-    p.add_argument("--windows", type=int, default=None,
+    p.add_argument("--requests", type=at_least(0), default=200,
+                   help="pool: random rectangles")
+    p.add_argument("--window", type=at_least(1), default=64, help="pool: detection window side")
+    p.add_argument("--step", type=at_least(1), default=8, help="pool: detection window step")
+    p.add_argument("--windows", type=at_least(0), default=None,
                    help="pool: keep only the first N detection windows")
     p.add_argument("--store", choices=["band", "frame"], default="band",
                    help="pool: PFVs through external memory and an R-line band (the paper's), "
@@ -192,8 +194,10 @@ def add_commands(sub):
     p.add_argument("--image", default="camera")
     p.add_argument("--size", type=size, default=(32, 16),
                    help="WIDTHxHEIGHT centre crop (resampled up if the image is smaller)")
-    p.add_argument("--idle", type=float, default=0.0)
-    p.add_argument("--backpressure", type=float, default=0.0)
+    p.add_argument("--idle", type=fraction, default=0.0,
+                   help="chance of a pause before each input transfer (0 <= p < 1)")
+    p.add_argument("--backpressure", type=fraction, default=0.0,
+                   help="chance of the output not being ready on a cycle (0 <= p < 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dictionary")
     p.add_argument("--waves", metavar="PATH",
@@ -253,14 +257,14 @@ def add_commands(sub):
 
 
 def _windows(b):
-    b.add_argument("--window", type=int, default=64, help="detection window side")
-    b.add_argument("--step", type=int, default=8, help="detection window step")
+    b.add_argument("--window", type=at_least(1), default=64, help="detection window side")
+    b.add_argument("--step", type=at_least(1), default=8, help="detection window step")
 
 
 def add_benches(benches):
     b = add_bench(benches, "model", "PFV volume of a 640x512 frame vs scikit-image LBP",
                   _bench("bench_model"))
-    b.add_argument("--repeat", type=int, default=15)
+    b.add_argument("--repeat", type=at_least(1), default=15, help="timed runs of each")
     add_bench(benches, "exactness", "integer PFV vs the real-valued rule, bits per million",
               _bench("bench_exactness"))
     b = add_bench(benches, "band", "band store cycles by R and memory latency",

@@ -36,6 +36,7 @@ from amaranth.vendor import IntelPlatform
 
 from ..hdl.classifier import class_matrix_init
 from ..hdl.layouts import coef_word_layout, pack
+from ..outputs import write_text
 from ..registers import READ_LATENCY
 
 __all__ = ["PIXEL_MHZ", "CORE_MHZ", "DEVICE", "FAMILY", "sdc_text", "qsf_text",
@@ -165,7 +166,7 @@ def write_quartus_tree(component, out_dir, name="brfcore_core", *, pixel_mhz=PIX
                                 '"HIGH PERFORMANCE EFFORT"']),
         add_constraints=sdc_text(pixel_mhz=pixel_mhz, core_mhz=core_mhz, name=name))
     plan.extract(str(out_dir))
-    (out_dir / f"{name}_hw.tcl").write_text(hw_tcl_text(
+    write_text(out_dir / f"{name}_hw.tcl", hw_tcl_text(
         component, name, files=[f"{name}.v"], clock_of=clock_of, properties=properties,
         domains=platform.domains))
     return out_dir
@@ -303,7 +304,7 @@ def write_mif(path, words, width, *, comment=""):
               "DATA_RADIX=HEX;", "", "CONTENT BEGIN"]
     lines += [f"\t{a:X} : {w:0{digits}X};" for a, w in enumerate(words)]
     lines += ["END;"]
-    Path(path).write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
 
 
 def read_mif(path):
@@ -325,7 +326,7 @@ def write_hex(path, words, width, *, comment=""):
     words = _check_words(words, width)
     digits = -(-width // 4)
     lines = [f"// {line}" for line in comment.splitlines()]
-    Path(path).write_text("\n".join(lines + [f"{w:0{digits}x}" for w in words]) + "\n")
+    write_text(path, "\n".join(lines + [f"{w:0{digits}x}" for w in words]) + "\n")
 
 
 def read_hex(path):

@@ -18,23 +18,46 @@ from ..model import extract_pfv
 from ..model.images import crop, load_image
 from ..model.pool import check_requests, sliding_windows
 from ..model.store import band_schedule, request_cycles
+from ..outputs import check_output, replacing_path
 from ..params import CoreParams
 from ..sim.cases import band_case, compare, distance_case, extractor_case, pool_case, run_case
 from ..sim.memory_model import BandPoolerBench, MemoryTiming
 from ..hdl.layouts import group_tag_layout, result_layout
 
 __all__ = ["simulate_distance", "simulate_extract", "simulate_pool", "pool_requests",
-           "pipeline_latency"]
+           "pipeline_latency", "check_size"]
+
+
+def check_size(params, size):
+    """Refuse a WIDTHxHEIGHT frame the build cannot take (before simulating:
+    the core drops such a frame, so its simulation could only time out)."""
+    w, h = size
+    p = params.patch_size
+    if not (p <= w <= params.max_width and p <= h <= params.max_height):
+        raise ValueError(f"size {w}x{h} is not a frame of this build: allowed {p}x{p} .. "
+                         f"{params.max_width}x{params.max_height} (patch_size .. max_width x "
+                         f"max_height); the core would drop it")
+
+
+def _run(case, dut, args):
+    """run_case with the trace (--waves) written under a temporary name and
+    renamed into place when the simulation is done."""
+    if not args.waves:
+        return run_case(case, dut, args.simulator)
+    with replacing_path(args.waves) as waves:
+        return run_case(case, dut, args.simulator, waves=str(waves))
 
 
 def simulate_distance(args):
     params = CoreParams(fold=args.fold)
+    if args.waves:
+        check_output(args.waves)
     dictionary = dictionary_of(args.dictionary, params)
     frame = crop(load_image(args.image), args.size)
     case = distance_case(params, dictionary, frame, idle=args.idle,
                          backpressure=args.backpressure, seed=args.seed)
     dut = PatchDistance(params, dictionary=dictionary)
-    result = run_case(case, dut, args.simulator, waves=args.waves)
+    result = _run(case, dut, args)
     mismatches, first = compare(case, result)
     n = len(case.expected["o"])
     lat = [o - i for i, o in zip(result.input_cycles, result.output_cycles["o"])]
@@ -55,12 +78,15 @@ def simulate_distance(args):
 
 def simulate_extract(args):
     params = CoreParams(fold=args.fold)
+    check_size(params, args.size)
+    if args.waves:
+        check_output(args.waves)
     dictionary = dictionary_of(args.dictionary, params)
     frame = crop(load_image(args.image), args.size)
     dut = FeatureExtractor(params, dictionary=dictionary)
     case = extractor_case(params, dictionary, [frame], idle=args.idle,
                           backpressure=args.backpressure, seed=args.seed)
-    result = run_case(case, dut, args.simulator, waves=args.waves)
+    result = _run(case, dut, args)
     mismatches, first = compare(case, result)
     doc = {"simulator": args.simulator, "size": f"{frame.shape[1]}x{frame.shape[0]}",
            "fold": params.fold,
@@ -94,6 +120,9 @@ def pool_requests(shape, count, window, step, seed):
 
 def simulate_pool(args):
     params = CoreParams(band_lines=args.band_lines, sum_lanes=args.sum_lanes)
+    check_size(params, args.size)
+    if args.waves:
+        check_output(args.waves)
     frame = crop(load_image(args.image), args.size)
     volume = extract_pfv(frame, dictionary_of(args.dictionary, params), params)
     rects = pool_requests(frame.shape, args.requests, args.window, args.step, args.seed)
@@ -107,8 +136,7 @@ def simulate_pool(args):
     else:
         case = pool_case(params, volume, rects, via_stream=True, idle=args.idle,
                          backpressure=args.backpressure, seed=args.seed)
-        result = run_case(case, FramePooler(params, tag=unsigned(8)), args.simulator,
-                          waves=args.waves)
+        result = _run(case, FramePooler(params, tag=unsigned(8)), args)
         err_at, tag_at = _result_fields(params, unsigned(8), band=False)
         extra = {}
     mismatches, first = compare(case, result)
@@ -143,8 +171,7 @@ def _sim_band_pool(args, params, frame, volume, rects):
     case = band_case(params, [volume], [rects], idle=args.idle, backpressure=args.backpressure,
                      seed=args.seed)
     case.config.lanes = False
-    result = run_case(case, BandPoolerBench(params, tag=unsigned(8), timing=timing),
-                      args.simulator, waves=args.waves)
+    result = _run(case, BandPoolerBench(params, tag=unsigned(8), timing=timing), args)
     out = result.output_cycles["o"]
     extra = {"band_lines": params.band_lines, "mem_burst": params.mem_burst,
              "mem_pending": params.mem_pending, "mem_timing": timing.__dict__,

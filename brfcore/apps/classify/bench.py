@@ -55,6 +55,7 @@ import numpy as np
 from ...model import learn_dictionary, train_classifier, variants
 from ...model.images import to_grey
 from ...model.variants import learn_real_fields
+from ...outputs import check_folder, replacing_path, write_text
 from ...params import CoreParams
 
 __all__ = ["CIFAR_ZIP", "KTH_ZIP", "PAPER", "find_archive", "read_cifar", "read_kth",
@@ -489,6 +490,8 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} = {value!r} is out of range: allowed an integer "
                              f">= {low}")
+    if out_dir is not None:
+        check_folder(out_dir)                             # before the work
     ks = [int(k) for k in ks]
     if not ks or min(ks) < 1:
         raise ValueError(f"ks = {ks}: allowed one or more K >= 1")
@@ -543,9 +546,8 @@ def run(data_dir, *, ks=(100, 200, 400), train=DEFAULT_TRAIN, test=DEFAULT_TEST,
         doc["c_chosen"] = c_chosen(doc)
     doc["seconds"] = round(time.perf_counter() - start, 1)
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "classify.json").write_text(json.dumps(doc, indent=2) + "\n")
+        out = check_folder(out_dir, make=True)
+        write_text(out / "classify.json", json.dumps(doc, indent=2) + "\n")
         if plot:
             plot_results(doc, out / "classify.png")
     return doc
@@ -625,7 +627,8 @@ def plot_results(doc, path):
         ax.set_title("LBP vs binary RF network, same features")
         ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with replacing_path(path) as temp:
+        fig.savefig(temp, dpi=120, format="png")
     plt.close(fig)
 
 

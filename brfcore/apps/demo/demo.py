@@ -27,7 +27,6 @@ core differs from the model or the top detection misses her face.
 
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -39,6 +38,7 @@ from ...hdl.extractor import FeatureExtractor
 from ...model import default_dictionary, extract_pfv, unpack_pfv
 from ...model.exactness import disagreement
 from ...model.images import bundled_image, resize
+from ...outputs import check_folder, replacing_path, write_text
 from ...params import CoreParams
 from ...sim.cases import compare, distance_case, extractor_case, run_case
 from ..detect import default_detector, detection_step, detections_of, train_face_detector
@@ -61,8 +61,7 @@ SYSTEM_SHAPE, SYSTEM_FRAMES, SYSTEM_FACE = (120, 160), 7, 44
 def run_demo(out_dir, *, simulator="amaranth", region=(24, 16), core_simulator="verilator",
              fpga=True):
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_folder(out_dir, make=True)                # before the work
     params, dictionary = CoreParams(), default_dictionary()
     image = bundled_image("camera")
 
@@ -124,7 +123,7 @@ def run_demo(out_dir, *, simulator="amaranth", region=(24, 16), core_simulator="
         "core": core["report"],
         "system": system["report"],
     }
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
     _plot(out / "report.png", image, dictionary, bits, report)
     _plot_detections(out / "detections.png", core)
     _plot_system(out / "system.png", system)
@@ -298,7 +297,8 @@ def _plot_detections(path, core):
                   f"{top}..{top + CROP[2] - 1}, columns {left}..{left + CROP[2] - 1}",
                   fontsize=8)
     ax.axis("off")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    with replacing_path(path) as temp:
+        fig.savefig(temp, dpi=100, bbox_inches="tight", format="png")
     plt.close(fig)
 
 
@@ -321,7 +321,8 @@ def _plot_system(path, system):
                   f"tracks ({started},\nfrom detections); orange / grey: moving regions the "
                   f"core scores as face / not face; dashed cyan: her face", fontsize=8)
     ax.axis("off")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    with replacing_path(path) as temp:
+        fig.savefig(temp, dpi=100, bbox_inches="tight", format="png")
     plt.close(fig)
 
 
@@ -380,5 +381,6 @@ def _plot(path, image, dictionary, bits, report):
     ax.text(0, 1, "checks against the golden model, every answer compared:", va="top",
             ha="left", fontsize=10, weight="bold")
     ax.text(0, 0.8, "\n".join(_checks(report)), va="top", ha="left", fontsize=9.5)
-    fig.savefig(path, dpi=90)
+    with replacing_path(path) as temp:
+        fig.savefig(temp, dpi=90, format="png")
     plt.close(fig)

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...outputs import check_output, replacing_path
 from ..media import load_sequence
 from .detector import Detector, default_detector, detect, scale_plan
 from .metrics import precision_recall
@@ -127,6 +128,8 @@ def run(data_dir, *, detector=None, sequences=SEQUENCES, backend="model",
     {...}, "settings": {...}, "seconds"}; writes the PR curves to `plot`."""
     import sys
     from threadpoolctl import threadpool_limits
+    if plot:
+        check_output(plot, suffixes=(".png",), new_folder=True)      # before the work
     detector = default_detector() if detector is None else detector
     start = time.perf_counter()
     small = int(np.floor(detector.window / (image_scale * max(detector.scales))))
@@ -218,7 +221,8 @@ def plot_curves(curves, doc, path):
     fig.suptitle("faces, centre criterion (dots: operating points)", fontsize=9)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with replacing_path(path) as temp:
+        fig.savefig(temp, dpi=110, format="png")
     plt.close(fig)
 
 

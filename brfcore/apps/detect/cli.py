@@ -6,8 +6,9 @@ The detector, its training and the benchmark are imported when a command runs
 
 import json
 
-from ...arguments import BACKENDS, add_bench, add_sequences, dictionary
+from ...arguments import BACKENDS, add_bench, add_sequences, at_least, dictionary, positive
 from ...model.images import load_image
+from ...outputs import check_output, replacing_path
 from ...params import CoreParams
 
 __all__ = ["add_commands", "add_benches", "cmd_detect", "cmd_train_detector",
@@ -20,11 +21,14 @@ def _detector(path):
 
 
 def cmd_detect(args):
-    from .detector import detect, scale_plan
+    from .detector import check_memory, detect, scale_plan
+    if args.out:
+        check_output(args.out, suffixes=(".png",))
     detector = _detector(args.detector)
     image = load_image(args.image)
     shapes = scale_plan(image.shape, detector, image_scale=args.image_scale,
                         mode=args.mode).frames
+    check_memory(detector, shapes, what=args.image, image_scale=args.image_scale)
     core = detector.open(args.backend, detector.core_params(shapes))
     found = detect(core, detector, image, image_scale=args.image_scale, mode=args.mode,
                    threshold=args.threshold)
@@ -49,7 +53,7 @@ def cmd_detect(args):
 
 def draw_detections(path, image, found, truths=()):
     """An annotated PNG: the detections in green with their margins, the
-    true boxes (if any) in red."""
+    true boxes (if any) in red; written through a temporary name."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -66,13 +70,15 @@ def draw_detections(path, image, found, truths=()):
                                color="lime", lw=1.5))
         ax.text(c0, r0 - 2, f"{s:.2f}", color="lime", fontsize=7)
     ax.axis("off")
-    fig.savefig(path, dpi=100)
+    with replacing_path(path) as temp:
+        fig.savefig(temp, dpi=100, format="png")
     plt.close(fig)
 
 
 def cmd_train_detector(args):
     from ...model import learn_dictionary
     from .training import train_detector
+    check_output(args.output)
     params = CoreParams(num_fields=args.fields, num_classes=2)
     if args.dictionary or args.fields == 100:
         fields = dictionary(args.dictionary, params)
@@ -98,7 +104,7 @@ def add_commands(sub):
                                       "(default: the bundled face detector)")
     p.add_argument("--backend", choices=BACKENDS, default="model",
                    help="the core: the golden model or a simulator")
-    p.add_argument("--image-scale", type=float, default=1.0,
+    p.add_argument("--image-scale", type=positive, default=1.0,
                    help="resize the image by this first: the detector finds objects of "
                         "window / (image-scale * s) pixels for its scales s")
     p.add_argument("--mode", choices=["frames", "windows"], default="frames",
@@ -116,13 +122,15 @@ def add_commands(sub):
     p.add_argument("--dictionary", help="dictionary JSON (default: the embedded one for "
                                         "K = 100, else one learned with --seed)")
     p.add_argument("--fields", type=int, default=400, help="K of the dictionary")
-    p.add_argument("--copies", type=int, default=40, help="augmented copies of each face")
-    p.add_argument("--crops", type=int, default=4000, help="random face-free crops")
+    p.add_argument("--copies", type=at_least(0), default=40,
+                   help="augmented copies of each face")
+    p.add_argument("--crops", type=at_least(0), default=4000, help="random face-free crops")
     p.add_argument("--noise", type=float, default=4.0,
                    help="Gaussian noise (grey levels, up to) on the augmented faces, the LFW "
                         "non-faces and the random crops")
-    p.add_argument("--hard-rounds", type=int, default=3, help="hard-negative mining rounds")
-    p.add_argument("--hard-per-image", type=int, default=150,
+    p.add_argument("--hard-rounds", type=at_least(0), default=3,
+                   help="hard-negative mining rounds")
+    p.add_argument("--hard-per-image", type=at_least(0), default=150,
                    help="hard negatives per face-free image and round, at most")
     p.add_argument("--c", type=float, default=0.1, help="the SVM's C")
     p.add_argument("--threshold", type=float, default=0.0, help="the detection margin")
@@ -145,7 +153,7 @@ def add_benches(benches):
                         "apps.detect.bench.DEFAULT_IMAGE_SCALE, 0.5)")
     p.add_argument("--mode", choices=["frames", "windows"], default="frames",
                    help="detect: one resized frame per scale, or scaled windows on one frame")
-    p.add_argument("--limit", type=int, default=None,
+    p.add_argument("--limit", type=at_least(1), default=None,
                    help="detect: first N annotated frames of each sequence")
     p.add_argument("--no-peer", action="store_true", help="detect: skip the cascade")
     p.add_argument("--plot", default="build/bench/detect_pr.png",

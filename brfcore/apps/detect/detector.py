@@ -54,12 +54,13 @@ from ...driver import open_core
 from ...model import Dictionary, QuantizedClassifier
 from ...model.classify import scale_dot_product
 from ...model.fileformat import JsonFile, read_document
+from ...model.core import CHUNK
 from ...model.images import resize
-from ...model.pool import sliding_windows
+from ...model.pool import POOL_BYTES, sliding_windows
 from ...params import CoreParams
 
 __all__ = ["Detector", "Detections", "DetectionStep", "DETECTOR_FORMAT", "APPENDIX_SCALES",
-           "MODES", "scale_plan", "margins", "detection_step", "detections_of", "detect",
+           "MODES", "MODEL_BYTES", "MAX_SIDE", "model_bytes", "check_memory", "scale_plan", "margins", "detection_step", "detections_of", "detect",
            "detect_many", "non_maximum_suppression", "default_detector"]
 
 DETECTOR_FORMAT = "brfcore-detector"
@@ -189,8 +190,8 @@ class Detector(JsonFile):
         doc = read_document(text, DETECTOR_FORMAT, DETECTOR_VERSION, "detector")
         try:
             c = doc["classifier"]
-            classifier = QuantizedClassifier(np.array(c["coefs"], np.int64),
-                                             np.array(c["bias"], np.int64),
+            classifier = QuantizedClassifier(_numbers(c["coefs"], "coefs"),
+                                             _numbers(c["bias"], "bias"),
                                              np.array(c["classes"]))
             dictionary = Dictionary.from_json(json.dumps(doc["dictionary"]))
             return cls(dictionary, classifier, float(doc["score_scale"]),
@@ -201,6 +202,20 @@ class Detector(JsonFile):
                        meta=doc.get("meta", {}))
         except (KeyError, TypeError) as e:
             raise ValueError(f"corrupt detector file: {type(e).__name__}: {e}") from None
+        except ValueError as e:
+            raise ValueError(f"corrupt detector file: {e}") from None
+
+
+def _numbers(values, name):
+    """A JSON array of numbers as a numeric array (QuantizedClassifier checks
+    that they are whole); ValueError for a ragged or non-numeric one."""
+    try:
+        arr = np.array(values)
+    except (ValueError, OverflowError):
+        raise ValueError(f"{name} is not a regular array of numbers") from None
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.number):
+        raise ValueError(f"{name} is not an array of numbers")
+    return arr
 
 
 def default_detector():
@@ -275,6 +290,44 @@ def scale_plan(shape, detector, *, image_scale=1.0, mode="frames"):
         plan.requests, plan.boxes = [np.concatenate(rects)], [np.concatenate(boxes)]
         plan.scales, plan.areas = [np.concatenate(scales)], [np.concatenate(areas)]
     return plan
+
+
+# the golden model's memory for one detection, at most: the estimate of check_memory
+MODEL_BYTES = 3 << 30
+# the largest frame side a core (and the model) takes (CoreParams max_width, max_height)
+MAX_SIDE = 4096
+
+
+def model_bytes(detector, shapes):
+    """About the peak memory (bytes) of detecting on the model backend in
+    frames of `shapes` (rows, cols): the resized frames, the largest frame's
+    PFV volume and its patch codes and sums (model.binarize), its requests'
+    likelihoods and the tiles and chunks of pooling (model.pool.POOL_BYTES,
+    model.core.CHUNK)."""
+    pixels = [int(r) * int(c) for r, c in shapes]
+    if not pixels:
+        return 0
+    volume = max(pixels) * ((detector.num_fields + 7) // 8 + 16)
+    windows = sum(p // (detector.step ** 2) + 1 for p in pixels) * 64
+    return sum(pixels) + volume + windows + POOL_BYTES + CHUNK * 8 * 4 * detector.num_fields
+
+
+def check_memory(detector, shapes, *, what="the image", image_scale=1.0, limit=MODEL_BYTES):
+    """Refuse frames of `shapes` (a scale_plan's, made with `image_scale`)
+    that a core cannot take (a side above MAX_SIDE) or whose detection on
+    the model would need more than `limit` bytes (model_bytes), naming the
+    image scale that would fit."""
+    if not shapes:
+        return
+    rows, cols = max(shapes, key=lambda s: max(s))
+    side, need = max(rows, cols), model_bytes(detector, shapes)
+    if side <= MAX_SIDE and need <= limit:
+        return
+    reason = f"a side above {MAX_SIDE} pixels (a core's largest)" if side > MAX_SIDE else \
+        f"about {need / 2 ** 30:.1f} GiB of memory (allowed {limit / 2 ** 30:.0f} GiB)"
+    fit = image_scale * min(MAX_SIDE / side, np.sqrt(limit / need), 1.0)
+    raise ValueError(f"{what} is too large: its largest detection frame would be {cols} x "
+                     f"{rows}, {reason}; use --image-scale {np.floor(fit * 100) / 100:g} or less")
 
 
 def margins(detector, likelihoods, areas=None):

@@ -163,6 +163,14 @@ def train_detector(dictionary, params, *, window=32, scales=APPENDIX_SCALES, ste
     of each; the FVs of all their windows are extracted once, by one core."""
     import time
     start = time.perf_counter()
+    for name, value in (("copies", copies), ("crops", crops), ("hard_rounds", hard_rounds),
+                        ("hard_per_image", hard_per_image)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 0")
+    for name, value, allowed, ok in (("noise", noise, ">= 0", lambda v: v >= 0),
+                                     ("c", c, "> 0", lambda v: v > 0)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and ok(value)):
+            raise ValueError(f"{name} = {value!r} is out of range: allowed a number {allowed}")
     dictionary.check(params)
     feature_len = 4 * dictionary.num_fields
     plan = Detector(dictionary, QuantizedClassifier(np.zeros((2, feature_len), np.int64),

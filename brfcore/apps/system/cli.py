@@ -4,15 +4,15 @@ The system is imported when the command runs (lazy imports keep `brfcore
 --help` fast)."""
 
 import json
-import os
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from ...arguments import BACKENDS, Progress, add_bench, add_sequences
-from ..media import VideoWriter, read_frames, source_fps
-from ..track.cli import add_video_out, parse_box
+from ...arguments import (BACKENDS, Progress, StopSignals, add_bench, add_sequences, at_least,
+                          warn)
+from ...outputs import Output, check_output
+from ..media import DEFAULT_FPS, VideoWriter, read_frames, source_fps
+from ..track.cli import add_video_out, finish_outputs, parse_box
 
 __all__ = ["add_commands", "add_benches", "cmd_run", "annotate"]
 
@@ -44,30 +44,21 @@ def annotate(grey, report):
     return rgb
 
 
-def _partial(path):
-    return path.with_name(path.name + ".partial")
-
-
-def _check_output(path):
-    """Refuse an output that cannot be written, before any work."""
-    if path.is_dir():
-        raise OSError(f"{path} is a folder: allowed a file name")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise OSError(f"{parent}: no such folder (for {path})")
-    if not os.access(parent, os.W_OK):
-        raise OSError(f"{parent}: not writable (for {path})")
-
-
 def cmd_run(args):
+    """Every output is checked before the first frame; the results are written
+    a line per frame; SIGINT or SIGTERM stops after the frame in hand with
+    the files finished (exit code 128 + the signal); an error keeps the
+    frames done."""
     from ..detect.detector import Detector, default_detector
     from ..track.tracker import TrackerConfig
     from ...driver import open_core
     from .motion import MotionConfig
     from .system import SystemConfig, VisionSystem, system_params
-    out = Path(args.output)
-    _check_output(out)
+    check_output(args.output)
+    video = VideoWriter(args.video_out, args.fps or DEFAULT_FPS) if args.video_out else None
     count, frames = read_frames(args.source)
+    if video and not args.fps:
+        video.fps = source_fps(args.source)
     if args.max_frames:
         count = min(count, args.max_frames)
     detector = Detector.load(args.detector) if args.detector else default_detector()
@@ -77,13 +68,17 @@ def cmd_run(args):
                           max_targets=args.max_targets, image_scale=args.image_scale,
                           tracker=tracker,
                           motion_config=MotionConfig(max_regions=args.max_regions))
-    video = VideoWriter(args.video_out, args.fps or source_fps(args.source)) \
-        if args.video_out else None
     progress = None if args.quiet else Progress("run", count)
-    system, done, partial = None, 0, _partial(out)
+    system, lines, done = None, Output(args.output, partial=f"{args.output}.partial"), 0
     totals = {"detections": 0, "tracks": 0, "moving": 0}
-    try:
-        with open(partial, "w") as lines:
+
+    def finish(failed):
+        if progress and done < count:
+            print(file=sys.stderr)
+        finish_outputs(lines, done, video, failed=failed)
+
+    with StopSignals() as stop:
+        try:
             for n, frame in enumerate(frames):
                 if n >= count:
                     break
@@ -92,9 +87,14 @@ def cmd_run(args):
                     system = VisionSystem(open_core(args.backend, params), detector, config)
                     if args.box:
                         system.add_tracks(args.box)
+                    shape = frame.shape[:2]
+                elif frame.shape[:2] != shape:
+                    raise ValueError(f"frame {n} is {frame.shape[1]} x {frame.shape[0]} but "
+                                     f"the first frame is {shape[1]} x {shape[0]}: allowed "
+                                     f"frames of one size")
                 report = system.step(frame)
-                lines.write(json.dumps(report.to_json(), separators=(",", ":")) + "\n")
-                lines.flush()
+                lines.file.write(json.dumps(report.to_json(), separators=(",", ":")) + "\n")
+                lines.file.flush()
                 done += 1
                 totals["detections"] += len(report.detections)
                 totals["moving"] += len(report.regions)
@@ -103,24 +103,24 @@ def cmd_run(args):
                     video.write(annotate(frame, report))
                 if progress:
                     progress(n + 1)
-    except BaseException:
-        if not done:
-            partial.unlink(missing_ok=True)
-        else:
-            print(f"brfcore: the {done} frame(s) done are in {partial}", file=sys.stderr,
-                  flush=True)
-        raise
-    finally:
-        if video:
-            video.close()
+                if stop.signal:
+                    break
+        except BaseException:
+            finish(failed=True)
+            raise
+    finish(failed=False)
     if system is None:
-        partial.unlink()
         raise ValueError(f"{args.source}: no frame")
-    os.replace(partial, out)
+    if stop.signal:
+        print(f"brfcore: stopped by {stop.signal.name} after {done} of {count} frames",
+              file=sys.stderr, flush=True)
+    elif done < count:
+        warn(f"{args.source}: read {done} of the {count} frames it holds (the file is cut "
+             f"short or damaged): ran on {done}")
     wrote = f"; annotated video {video.path} ({video.frames} frames)" if video else ""
-    print(f"wrote {out}: {done} frames, {totals['detections']} detections, "
+    print(f"wrote {lines.path}: {done} frames, {totals['detections']} detections, "
           f"{totals['tracks']} track(s), {totals['moving']} moving regions{wrote}")
-    return 0
+    return stop.exit_code
 
 
 def add_commands(subparsers):
@@ -149,10 +149,11 @@ def add_commands(subparsers):
     p.add_argument("-o", "--output", default="results.jsonl",
                    help="one JSON line per frame: detections, tracks with ids, moving "
                         "regions with labels (written as it goes to OUTPUT.partial, renamed "
-                        "when done)")
+                        "when done or stopped)")
     add_video_out(p)
     p.add_argument("--backend", default="model", choices=BACKENDS)
-    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--max-frames", type=at_least(1), default=None,
+                   help="run on the first N frames only")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(run=cmd_run)
 
@@ -171,7 +172,7 @@ def add_benches(benches):
                    help="system: the detector's resize of the frame (default: "
                         "apps.system.bench.DEFAULT_IMAGE_SCALE, bench detect's)")
     p.add_argument("--no-motion", action="store_true", help="system: no moving regions")
-    p.add_argument("--max-frames", type=int, default=None,
+    p.add_argument("--max-frames", type=at_least(1), default=None,
                    help="system: the first N frames of each sequence")
-    p.add_argument("--budget-every", type=int, default=10, metavar="N",
+    p.add_argument("--budget-every", type=at_least(1), default=10, metavar="N",
                    help="system: the core budget of every N-th frame's call (default 10)")

@@ -444,7 +444,7 @@ class Tracker:
         # hypothesis k of target t is targets[t * hypotheses + k]
         self.targets = []
         self.add(boxes)
-        self.frame_index = -1
+        self.frame_index, self.frame_shape = -1, None
         self.sheet_shapes = []
         self.requests_per_frame = 0
         self.process_calls = 0
@@ -808,13 +808,19 @@ class Tracker:
             if not (0 <= r < shape[0] and 0 <= c < shape[1]):
                 raise ValueError(f"box {box.tolist()} has its centre outside the "
                                  f"{shape[1]} x {shape[0]} frame")
-        self.frame_index = 0
+        self.frame_index, self.frame_shape = 0, shape
         return self._step(frame)
 
     def update(self, frame):
-        """Detect and train on the next frame; the new boxes (T, 4)."""
+        """Detect and train on the next frame, of the first frame's size; the
+        new boxes (T, 4)."""
         if self.frame_index < 0:
             raise RuntimeError("start() the tracker on the first frame before update()")
+        shape = np.shape(frame)[:2]
+        if shape != self.frame_shape:
+            raise ValueError(f"frame {self.frame_index + 1} is {shape[1]} x {shape[0]} but the "
+                             f"first frame is {self.frame_shape[1]} x {self.frame_shape[0]}: "
+                             f"allowed frames of one size")
         self.frame_index += 1
         return self._step(frame)
 
