@@ -12,7 +12,7 @@ import numpy as np
 
 from .classify import labels_of
 from .extract import extract_pfv
-from .pool import check_requests, pool_features
+from .store import check_groups, group_fvs
 
 __all__ = ["FrameResult", "model_results", "drop_unwanted", "first_difference"]
 
@@ -40,12 +40,11 @@ def model_results(params, dictionary, classifier, frames, groups, wants, *, tabl
     (else extract_pfv builds one per frame).
 
     In bounded memory: one frame's PFV volume at a time, its requests
-    pooled (pool.pool_features, in tiles) and classified CHUNK at a time,
-    and the FVs kept only where they are wanted (the (N, 4K) array of a
-    frame is np.zeros, which the operating system maps only where written)."""
-    if len(groups) > len(frames):
-        raise ValueError(f"{len(groups)} request groups for {len(frames)} frames: "
-                         f"allowed one group per frame")
+    pooled (store.group_fvs: pool.pool_features, in tiles) and classified
+    CHUNK at a time, and the FVs kept only where they are wanted (the (N, 4K)
+    array of a frame is np.zeros, which the operating system maps only where
+    written)."""
+    check_groups(frames, groups)
     results = []
     for n, frame in enumerate(frames):
         volume = extract_pfv(frame, dictionary, params, table=table)
@@ -57,22 +56,19 @@ def model_results(params, dictionary, classifier, frames, groups, wants, *, tabl
 def _frame_result(params, classifier, volume, rects, want):
     """The FrameResult of one group of requests over one PFV volume."""
     rects = np.asarray(rects, np.int64).reshape(-1, 4)
-    codes = check_requests(rects, volume.shape[:2], params)
     count = len(rects)
     want = np.broadcast_to(np.asarray(want, bool), (count,))
+    codes = np.zeros(count, np.int64)
     fvs = np.zeros((count, params.feature_len), np.int64)
     likelihoods = np.zeros((count, len(np.asarray(classifier.bias))), np.int64)
     for start in range(0, count, CHUNK):
         part = slice(start, min(count, start + CHUNK))
-        good = codes[part] == 0
-        chunk = np.zeros((part.stop - start, params.feature_len), np.int64)
-        if good.any():
-            chunk[good] = pool_features(volume, rects[part][good], params)
+        chunk, codes[part] = group_fvs(volume, rects[part], params)
         likelihoods[part] = classifier.likelihoods(chunk)
         keep = want[part]
         if keep.any():
             fvs[start + np.flatnonzero(keep)] = chunk[keep]
-    return FrameResult(fvs, likelihoods, labels_of(likelihoods), codes.astype(np.int64))
+    return FrameResult(fvs, likelihoods, labels_of(likelihoods), codes)
 
 
 def drop_unwanted(results, wants):

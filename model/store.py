@@ -10,7 +10,7 @@ import numpy as np
 
 from .pool import check_requests, pool_features, quadrants
 
-__all__ = ["group_results", "band_schedule", "request_cycles", "requests_cycles", "cell_aligned"]
+__all__ = ["check_groups", "group_fvs", "group_results", "band_schedule", "request_cycles", "requests_cycles", "cell_aligned"]
 
 # the summer (docs/spec.md section 9): cycles of a request beside its reads, and
 # the cycles from the first one without reads (`reading` low) to its result
@@ -26,21 +26,29 @@ def cell_aligned(rects, params):
     return (bounds.reshape(len(bounds), -1) % params.iv_cell == 0).all(axis=1)
 
 
-def group_results(frames, groups, params):
-    """[(fvs (N, 4K) int64, codes (N,))] of each group, over frames[f] (H_f, X, bytes)."""
+def check_groups(frames, groups):
+    """ValueError unless there is at most one request group per frame."""
     if len(groups) > len(frames):
         raise ValueError(f"{len(groups)} request groups for {len(frames)} frames: "
                          f"allowed one group per frame")
-    results = []
-    for volume, rects in zip(frames, groups):
-        rects = np.asarray(rects, np.int64).reshape(-1, 4)
-        codes = check_requests(rects, volume.shape[:2], params)
-        fvs = np.zeros((len(rects), params.feature_len), np.int64)
-        good = codes == 0
-        if good.any():
-            fvs[good] = pool_features(volume, rects[good], params)
-        results.append((fvs, codes))
-    return results
+
+
+def group_fvs(volume, rects, params):
+    """(fvs (N, 4K) int64, codes (N,)) of one group of requests over one PFV
+    volume (H, X, bytes): a request with an error code has FV 0."""
+    rects = np.asarray(rects, np.int64).reshape(-1, 4)
+    codes = check_requests(rects, volume.shape[:2], params)
+    fvs = np.zeros((len(rects), params.feature_len), np.int64)
+    good = codes == 0
+    if good.any():
+        fvs[good] = pool_features(volume, rects[good], params)
+    return fvs, codes
+
+
+def group_results(frames, groups, params):
+    """[group_fvs] of each group, over frames[f] (H_f, X, bytes)."""
+    check_groups(frames, groups)
+    return [group_fvs(volume, rects, params) for volume, rects in zip(frames, groups)]
 
 
 def request_cycles(rect, params, frame_shape=None):
