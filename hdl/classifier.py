@@ -80,7 +80,7 @@ from .arith import tree_sum
 from .layouts import (ClassLoadKind, class_in_layout, class_load_layout, class_out_layout,
                       coef_word_layout)
 
-__all__ = ["Classifier", "class_matrix_init"]
+__all__ = ["Classifier", "class_matrix_init", "fv_cycles"]
 
 LOAD_SPACING = 2        # cycles from one load to the next
 CAPTURE_BITS = 1024     # FV bits copied a cycle at most (whole groups, at least one)
@@ -104,6 +104,11 @@ def pipeline_cycles(macs, fv_bits):
     copy, the RAM's output, the coefficients' copy, the dot product's
     stages, the accumulate, the row's copy of it and the compare's two."""
     return 8 + dot_stages(macs, fv_bits)
+
+
+def fv_cycles(params, rows):
+    """Cycles per FV with R = rows in use: R * N + pipeline_cycles."""
+    return rows * params.mac_groups + pipeline_cycles(params.macs, params.fv_bits)
 
 
 def class_matrix_init(params, model=None):
@@ -194,8 +199,7 @@ class Classifier(wiring.Component):
 
     def cycles_for(self, rows):
         """Cycles per FV with R = rows in use."""
-        p = self.params
-        return rows * p.mac_groups + pipeline_cycles(p.macs, p.fv_bits)
+        return fv_cycles(self.params, rows)
 
     @property
     def load_stages(self):

@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 
-from ..hdl.classifier import pipeline_cycles
+from ..hdl.classifier import fv_cycles
 from ..hdl.extractor import FeatureExtractor
 from ..model import (ActivationTable, QuantizedClassifier, default_dictionary, extract_pfv,
                      extract_pfv_packed)
@@ -198,8 +198,8 @@ def stage_cycles(params, load, rows):
     words through external memory (written, and read back into the band once
     each), summation (the summer's and the calculator's, with the cell rows
     the calculator needs formed), classification (a FV per R * N + 8 + S cycles,
-    Classifier.cycles_for)."""
-    classify = rows * params.mac_groups + pipeline_cycles(params.macs, params.fv_bits)
+    hdl.classifier.fv_cycles)."""
+    classify = fv_cycles(params, rows)
     extractor = FeatureExtractor(params)
     extraction = summation = words = windows = 0
     for image, rects in load:
