@@ -15,6 +15,16 @@ CORE_SMALL = CoreParams(max_width=32, max_height=24, num_fields=8, num_classes=3
                    band_lines=18, mem_burst=4, mem_pending=2, request_depth=16)
 
 
+def one_error_line(capsys, *needles):
+    """The one line a refused command wrote on stderr ("brfcore ..."), holding
+    every needle."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("brfcore"), err
+    for needle in needles:
+        assert needle in err[0], err[0]
+    return err[0]
+
+
 def random_dictionary(params, seed):
     """A dictionary of random fields for any (W, K)."""
     rng = np.random.default_rng(seed)

@@ -8,13 +8,7 @@ import pytest
 from brfcore.cli import main
 from brfcore.outputs import Output, check_folder, check_output, replacing, write_text
 
-
-def _one_error_line(capsys, *needles):
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("brfcore"), err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
+from helpers import one_error_line
 
 
 def test_a_failed_write_leaves_the_old_file(tmp_path):
@@ -83,7 +77,7 @@ def test_extract_interrupted_while_writing_keeps_the_old_volume(tmp_path, monkey
 def test_output_names_are_refused_not_changed(tmp_path, capsys, argv, name):
     """`-o name` used to print `wrote name` and write name.npy."""
     assert main([a.format(d=tmp_path) for a in argv]) == 2
-    _one_error_line(capsys, name)
+    one_error_line(capsys, name)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -116,4 +110,4 @@ def test_outputs_are_checked_before_the_work(tmp_path, capsys, monkeypatch, argv
     monkeypatch.setattr(work, _work_must_not_start)
     argv = [a.format(bad=tmp_path / "no", file=tmp_path / "afile", d=tmp_path) for a in argv]
     assert main(argv) == 2
-    _one_error_line(capsys, "brfcore: error:", str(tmp_path))
+    one_error_line(capsys, "brfcore: error:", str(tmp_path))

@@ -12,13 +12,7 @@ from PIL import Image
 from brfcore import CoreParams
 from brfcore.cli import main
 
-
-def _one_line(capsys, *needles):
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("brfcore"), err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
+from helpers import one_error_line
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -37,7 +31,7 @@ def test_bad_numbers_are_one_line_errors(capsys, argv, message):
     with pytest.raises(SystemExit) as stop:
         main(argv)
     assert stop.value.code == 2
-    _one_line(capsys, message)
+    one_error_line(capsys, message)
 
 
 def test_the_library_refuses_them_too():
@@ -72,13 +66,13 @@ def test_train_detector_refuses_negative_counts():
 def test_learn_refuses_more_patches_than_memory_takes(tmp_path, capsys):
     """It used to be a numpy _ArrayMemoryError traceback."""
     assert main(["learn", "-o", str(tmp_path / "d.json"), "--patches", "1000000000000"]) == 2
-    _one_line(capsys, "num_patches = 1000000000000 is out of range", "MAX_PATCHES")
+    one_error_line(capsys, "num_patches = 1000000000000 is out of range", "MAX_PATCHES")
 
 
 def test_a_bad_module_name_is_refused_before_yosys(tmp_path, capsys):
     """It used to be a YosysError traceback."""
     assert main(["verilog", "distance", "-o", str(tmp_path / "x.v"), "--name", "bad name!"]) == 2
-    _one_line(capsys, "module name 'bad name!'")
+    one_error_line(capsys, "module name 'bad name!'")
     assert not (tmp_path / "x.v").exists()
 
 
@@ -92,7 +86,7 @@ def test_sim_sizes_are_checked_against_the_build(capsys, monkeypatch, size):
     monkeypatch.setattr(simulate, "run_case", never)
     for block in ("extract", "pool"):
         assert main(["sim", block, "--size", size]) == 2
-        _one_line(capsys, f"size {size} is not a frame of this build", "640x512")
+        one_error_line(capsys, f"size {size} is not a frame of this build", "640x512")
 
 
 def test_extract_says_the_core_would_refuse_a_larger_image(tmp_path, capsys):
@@ -138,7 +132,7 @@ def test_a_classifier_file_is_checked(tmp_path, capsys, detector_doc, change, me
     with pytest.raises(ValueError, match="corrupt detector file"):
         Detector.load(path)
     assert main(["detect", "coins", "--detector", str(path)]) == 2
-    _one_line(capsys, message)
+    one_error_line(capsys, message)
 
 
 def test_whole_floats_in_a_class_matrix_are_integers():

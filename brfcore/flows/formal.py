@@ -12,8 +12,8 @@ start at their reset values, reset then stays low):
                    every stream it sends, the same (asserted)
     avalon_write   the Avalon-MM write master (PfvWriter): a command held with
                    its address, burstcount and data while waitrequest is high;
-                   burstcount 1..mem_burst; a burst is exactly burstcount
-                   beats, address and burstcount unchanged within it
+                   burstcount 1..mem_burst; the burstcount beats of a burst
+                   keep its address and burstcount
     avalon_read    the Avalon-MM read master (PfvBand): a command held while
                    waitrequest is high; burstcount 1..mem_burst; never more
                    than mem_pending bursts in flight (the memory returns only
@@ -29,7 +29,6 @@ solver reaches a depth that covers several requests or bursts: the rules do
 not depend on the sizes. CHECKS names every check and the block it wraps.
 """
 
-import json
 import shutil
 import subprocess
 import sys
@@ -105,13 +104,13 @@ def stream_rules(inputs, outputs):
 
 def _command_held(m, bus, command, fields, past_ok):
     """A command held, with its fields, while waitrequest is high."""
-    was = Signal(), [Signal.like(f) for f in fields]
-    was_wait = Signal()
-    m.d.sync += [was[0].eq(command), was_wait.eq(bus.waitrequest)] + \
-        [w.eq(f) for w, f in zip(was[1], fields)]
-    with m.If(past_ok & was[0] & was_wait):
+    was_command, was_wait = Signal(), Signal()
+    was_fields = [Signal.like(f) for f in fields]
+    m.d.sync += [was_command.eq(command), was_wait.eq(bus.waitrequest)] + \
+        [w.eq(f) for w, f in zip(was_fields, fields)]
+    with m.If(past_ok & was_command & was_wait):
         m.d.comb += Assert(command)
-        m.d.comb += [Assert(f == w) for f, w in zip(fields, was[1])]
+        m.d.comb += [Assert(f == w) for f, w in zip(fields, was_fields)]
 
 
 def avalon_write_rules(params):
@@ -282,7 +281,3 @@ def formal_report(names=None, *, workdir="build/formal", log=None):
         rows.append(run_check(name, workdir=workdir))
     return {"tool": "yowasp-sby (smtbmc, boolector), bmc", "checks": rows,
             "passed": sum(r["status"] == "PASS" for r in rows), "total": len(rows)}
-
-
-if __name__ == "__main__":                                  # pragma: no cover
-    print(json.dumps(formal_report(sys.argv[1:], log=print), indent=1))

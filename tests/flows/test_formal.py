@@ -44,4 +44,4 @@ def test_the_stream_rule_holds_or_is_broken(tmp_path, broken, status):
 def test_a_block_check_proves(tmp_path):
     assert "request_checker_streams" in CHECKS and len(CHECKS) >= 7
     result = run_check("request_checker_streams", workdir=tmp_path)
-    assert result == {**result, "status": "PASS", "failed": []}
+    assert (result["status"], result["failed"], result["depth"]) == ("PASS", [], 12)
